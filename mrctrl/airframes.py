@@ -1,0 +1,159 @@
+"""Airframe presets, numbered as in the PixHawk / PX4 motor layout (the paper's Fig. 1).
+
+Each motor is placed by its heading angle a (deg clockwise from the nose, as in the PX4/ArduPilot
+motor tables); the paper's arm angle is chi = 90 deg - a (CCW from the right arm, eq. 8).
+
+======== ============================================================================================
+preset   motors (number: position, spin)
+======== ============================================================================================
+hexa_x   1 right CW, 2 left CCW, 3 front-left CW, 4 rear-right CCW, 5 front-right CCW, 6 rear-left CW
+hexa_plus 1 front CW, 2 rear CCW, 3 rear-left CW, 4 front-right CCW, 5 front-left CCW, 6 rear-right CW
+quad_x   1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW
+quad_plus 1 right CCW, 2 left CCW, 3 front CW, 4 rear CW
+octo_x   1 front-right(22.5) CW, 2 rear-left CW, 3 right-front(67.5) CCW, 4 rear-right CCW,
+         5 front-left(-22.5) CCW, 6 left-rear(-112.5) CCW, 7 left-front(-67.5) CW, 8 right-rear(112.5) CW
+======== ============================================================================================
+
+Default vehicle parameters (all presets share them unless overridden) and their provenance
+---------------------------------------------------------------------------------------------
+* b = 3.13e-5 N s^2, d = 7.5e-7 N m s^2, J_r = 6e-5 kg m^2: the widely reused propeller identification
+  of T. Bresciani, "Modelling, Identification and Control of a Quadrotor Helicopter", MSc thesis,
+  Lund University, 2008 (also in Bouabdallah's OS4 papers), as the issue suggests.
+* mass: chosen so that six rotors at exactly 3480 rpm (the paper's Table 2) carry the weight of the flat
+  Hexa X: m = 6 b (3480 pi / 30)^2 / g = 2.5433 kg. It is derived, not typed, in :func:`default`.
+* arm length l = 0.275 m: a 550 mm-class hexarotor frame (e.g. DJI F550), motor to centre.
+* inertia diag(0.0358, 0.0358, 0.0686) kg m^2: six 0.125 kg motor/arm point masses at l plus a
+  1.79 kg 0.2 x 0.2 x 0.1 m central box (Ixx = 6 m_m l^2 / 2 + m_b (0.2^2 + 0.1^2) / 12, Izz = 6 m_m l^2
+  + m_b (0.2^2 + 0.2^2) / 12).
+* rotor speed limits 0..5200 rpm: thrust-to-weight 2.2 for the flat Hexa X, a common design rule (~2).
+* body drag (0.25, 0.25, 0.35) N s/m: linear drag of the order identified for 2-3 kg multirotors
+  (translational drag ~0.1 N s/m per kg); it is what wind acts through in the plant.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .airframe import Airframe, airframe_from_layout
+from .conventions import CCW, CW, GRAVITY, rpm_to_rad_s
+from .errors import UnknownPresetError
+from .geometry import Layout
+
+PAPER_HOVER_RPM: float = 3480.0
+"""Table 2 of the paper: the rpm at which the default Hexa X hovers."""
+
+THRUST_COEFFICIENT: float = 3.13e-5
+DRAG_COEFFICIENT: float = 7.5e-7
+ROTOR_INERTIA: float = 6e-5
+ARM_LENGTH: float = 0.275
+INERTIA: tuple[float, float, float] = (0.0358, 0.0358, 0.0686)
+MAX_RPM: float = 5200.0
+BODY_DRAG: tuple[float, float, float] = (0.25, 0.25, 0.35)
+DEFAULT_MASS: float = 6 * THRUST_COEFFICIENT * float(rpm_to_rad_s(PAPER_HOVER_RPM)) ** 2 / GRAVITY
+
+# (heading angle a [deg, clockwise from nose], spin) per motor number, PX4 / ArduPilot tables.
+_MOTOR_TABLES: dict[str, tuple[tuple[float, int], ...]] = {
+    "hexa_x": ((90, CW), (-90, CCW), (-30, CW), (150, CCW), (30, CCW), (-150, CW)),
+    "hexa_plus": ((0, CW), (180, CCW), (-120, CW), (60, CCW), (-60, CCW), (120, CW)),
+    "quad_x": ((45, CCW), (-135, CCW), (-45, CW), (135, CW)),
+    "quad_plus": ((90, CCW), (-90, CCW), (0, CW), (180, CW)),
+    "octo_x": ((22.5, CW), (-157.5, CW), (67.5, CCW), (157.5, CCW), (-22.5, CCW), (-112.5, CCW),
+               (-67.5, CW), (112.5, CW)),
+}
+
+
+def _vehicle_params(**overrides: Any) -> dict[str, Any]:
+    params: dict[str, Any] = dict(
+        mass=DEFAULT_MASS,
+        inertia=np.diag(INERTIA),
+        thrust_coefficient=THRUST_COEFFICIENT,
+        drag_coefficient=DRAG_COEFFICIENT,
+        rotor_inertia=ROTOR_INERTIA,
+        omega_min=0.0,
+        omega_max=float(rpm_to_rad_s(MAX_RPM)),
+        body_drag=BODY_DRAG,
+    )
+    params.update(overrides)
+    return params
+
+
+def from_motor_table(
+    preset: str,
+    tilt_deg: float = 0.0,
+    scheme: str = "radial",
+    configuration: str = "inward",
+    arm_length: float = ARM_LENGTH,
+    tilt_signs: tuple[float, ...] | None = None,
+    name: str | None = None,
+    **overrides: Any,
+) -> Airframe:
+    """Build a preset layout with any tilt; ``overrides`` replace the default vehicle parameters."""
+    table = _MOTOR_TABLES[preset]
+    layout = Layout(
+        chi_deg=tuple(90.0 - a for a, _ in table),
+        arm_length=arm_length,
+        spins=tuple(s for _, s in table),
+        tilt_deg=float(tilt_deg),
+        scheme=scheme,
+        configuration=configuration,
+        tilt_signs=tilt_signs,
+    )
+    if name is None:
+        name = preset if tilt_deg == 0 else f"{preset}-{scheme}{'-' + configuration if scheme == 'radial' else ''}" \
+                                             f"-{tilt_deg:g}deg"
+    return airframe_from_layout(layout, name=name, **_vehicle_params(**overrides))
+
+
+def hexa_x(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = "inward", **kw: Any) -> Airframe:
+    """The paper's Hexa X (Fig. 3), PX4 numbering; tilted by ``tilt_deg`` with the given scheme."""
+    return from_motor_table("hexa_x", tilt_deg, scheme, configuration, **kw)
+
+
+def hexa_plus(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = "inward", **kw: Any) -> Airframe:
+    """Hexa + (a motor on the nose), PX4 numbering."""
+    return from_motor_table("hexa_plus", tilt_deg, scheme, configuration, **kw)
+
+
+def quad_x(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = "inward", **kw: Any) -> Airframe:
+    """Quad X, PX4 numbering."""
+    return from_motor_table("quad_x", tilt_deg, scheme, configuration, **kw)
+
+
+def quad_plus(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = "inward", **kw: Any) -> Airframe:
+    """Quad +, PX4 numbering."""
+    return from_motor_table("quad_plus", tilt_deg, scheme, configuration, **kw)
+
+
+def octo_x(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = "inward", **kw: Any) -> Airframe:
+    """Octo X, PX4 numbering."""
+    return from_motor_table("octo_x", tilt_deg, scheme, configuration, **kw)
+
+
+def default(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = "inward", **kw: Any) -> Airframe:
+    """The paper's Hexa X with documented parameters; flat, it hovers at exactly 3480 rpm (Table 2).
+
+    ``default(tilt_deg=g)`` is the same vehicle with the rotors tilted as in the paper's analysed case
+    (eq. 9 with CR of eq. 11), so it needs more than 3480 rpm to hover.
+    """
+    return hexa_x(tilt_deg, scheme, configuration, name=kw.pop("name", "default"), **kw)
+
+
+PRESETS: dict[str, Callable[..., Airframe]] = {
+    "default": default,
+    "hexa_x": hexa_x,
+    "hexa_plus": hexa_plus,
+    "quad_x": quad_x,
+    "quad_plus": quad_plus,
+    "octo_x": octo_x,
+}
+
+
+def get(name: str, **kw: Any) -> Airframe:
+    """A preset by name (``tilt_deg``, ``scheme``, ... passed on); a clear error lists the known names."""
+    key = name.replace("-", "_").lower()
+    if key not in PRESETS:
+        raise UnknownPresetError(f"unknown airframe preset {name!r}; known presets: {', '.join(PRESETS)}")
+    return PRESETS[key](**kw)

@@ -1,0 +1,183 @@
+"""Conventions used everywhere in mrctrl: frames, units, signs, orderings. Written once, here.
+
+Frames
+    E (earth): inertial, right-handed, Z up (normal to the ground), X and Y horizontal.
+    B (body):  right-handed, X forward, Y left, Z up, origin at the centre of gravity (as in the paper).
+
+Attitude
+    Euler angles eta = [roll phi, pitch theta, yaw psi] in rad, roll-pitch-yaw (ZYX) convention:
+    R = Rz(psi) Ry(theta) Rx(phi) maps B-frame vectors to E (eq. 3 of the paper). Positive pitch
+    turns the nose down (X_B towards -Z_E); positive roll turns Y_B towards +Z_E (right side down);
+    positive yaw turns the nose left (X_B towards +Y_E).
+    Quaternions q = [qw, qx, qy, qz] (Hamilton, scalar first) represent the same B->E rotation.
+
+States (hybrid frame, eq. 7)
+    Euler variant, 12 states:       [x, y, z, roll, pitch, yaw, vx, vy, vz, p, q, r]
+    Quaternion variant, 13 states:  [x, y, z, qw, qx, qy, qz, vx, vy, vz, p, q, r]
+    Position xi and velocity xi_dot in E [m, m/s]; body rates omega^B in B [rad/s].
+
+Inputs
+    u = omega^2, squared rotor speeds [rad^2/s^2], one per rotor, in the airframe's rotor order.
+    Rotor speed in rpm: n = 30 omega / pi.
+
+Wrench
+    [Fx, Fy, Fz, tau_x, tau_y, tau_z] in B [N, N m]; u_B = E_B u (eq. 16).
+    External disturbances enter as a force in E [N] and a torque in B [N m].
+
+Spin sign
+    PR = +1 (CW) for a rotor turning clockwise seen from above, -1 (CCW) counter-clockwise (eq. 13).
+    A CW rotor's drag reaction torque on the body points along +axis (PR * d * axis * omega^2).
+
+Rotor numbering
+    Presets follow the PixHawk / PX4 motor layout (the paper's Fig. 1); see :mod:`mrctrl.airframes`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+GRAVITY: float = 9.80665
+"""Standard gravity [m/s^2]; gravity acts along -Z_E."""
+
+AIR_DENSITY: float = 1.225
+"""ISA sea-level air density [kg/m^3] (documentation only: b and d already contain it)."""
+
+CW: int = 1
+"""Spin sign PR of a rotor turning clockwise seen from above."""
+CCW: int = -1
+"""Spin sign PR of a rotor turning counter-clockwise seen from above."""
+
+WRENCH_LABELS: tuple[str, ...] = ("Fx", "Fy", "Fz", "tau_x", "tau_y", "tau_z")
+WRENCH_UNITS: tuple[str, ...] = ("N", "N", "N", "N m", "N m", "N m")
+
+EULER_STATE_LABELS: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "p", "q", "r")
+QUATERNION_STATE_LABELS: tuple[str, ...] = (
+    "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "p", "q", "r",
+)
+N_EULER_STATES: int = 12
+N_QUATERNION_STATES: int = 13
+
+# Slices into the Euler (12) state.
+POS = slice(0, 3)
+EULER = slice(3, 6)
+VEL = slice(6, 9)
+RATES = slice(9, 12)
+# Slices into the quaternion (13) state.
+Q_POS = slice(0, 3)
+Q_QUAT = slice(3, 7)
+Q_VEL = slice(7, 10)
+Q_RATES = slice(10, 13)
+
+
+def rpm_to_rad_s(rpm: Any) -> Any:
+    """Rotor speed in rpm -> rad/s (omega = pi n / 30)."""
+    return np.asarray(rpm, dtype=float) * (np.pi / 30.0)
+
+
+def rad_s_to_rpm(omega: Any) -> Any:
+    """Rotor speed in rad/s -> rpm (n = 30 omega / pi)."""
+    return np.asarray(omega, dtype=float) * (30.0 / np.pi)
+
+
+def _is_symbolic(*xs: Any) -> bool:
+    return any(isinstance(x, (ca.SX, ca.MX, ca.DM)) for x in xs)
+
+
+def rotation_matrix(roll: Any, pitch: Any, yaw: Any) -> Any:
+    """B->E rotation matrix R of eq. 3 (ZYX). Numeric input gives a (3, 3) ndarray, CasADi input an SX/MX."""
+    if _is_symbolic(roll, pitch, yaw):
+        c, s = ca.cos, ca.sin
+        cf, sf, ct, st, cp, sp = c(roll), s(roll), c(pitch), s(pitch), c(yaw), s(yaw)
+        return ca.vertcat(
+            ca.horzcat(cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf),
+            ca.horzcat(sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf),
+            ca.horzcat(-st, ct * sf, ct * cf),
+        )
+    cf, sf, ct, st, cp, sp = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw))
+    return np.array(
+        [
+            [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+            [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )
+
+
+def euler_rate_matrix(roll: Any, pitch: Any) -> Any:
+    """T(eta) with eta_dot = T omega^B for ZYX angles (singular at pitch = +-90 deg)."""
+    if _is_symbolic(roll, pitch):
+        cf, sf, ct, tt = ca.cos(roll), ca.sin(roll), ca.cos(pitch), ca.tan(pitch)
+        return ca.vertcat(
+            ca.horzcat(1, sf * tt, cf * tt),
+            ca.horzcat(0, cf, -sf),
+            ca.horzcat(0, sf / ct, cf / ct),
+        )
+    cf, sf, ct, tt = np.cos(roll), np.sin(roll), np.cos(pitch), np.tan(pitch)
+    return np.array([[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / ct, cf / ct]])
+
+
+def quaternion_to_rotation(q: Any) -> Any:
+    """B->E rotation matrix of a unit quaternion [qw, qx, qy, qz] (numeric or CasADi)."""
+    if _is_symbolic(q):
+        w, x, y, z = q[0], q[1], q[2], q[3]
+        return ca.vertcat(
+            ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+        )
+    w, x, y, z = np.asarray(q, dtype=float)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def euler_to_quaternion(euler: Any) -> np.ndarray:
+    """ZYX Euler angles [roll, pitch, yaw] (rad), shape (3,) or (N, 3) -> quaternions [qw, qx, qy, qz]."""
+    e = np.asarray(euler, dtype=float)
+    r, p, y = e[..., 0] / 2, e[..., 1] / 2, e[..., 2] / 2
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
+
+
+def quaternion_to_euler(q: Any) -> np.ndarray:
+    """Quaternions [qw, qx, qy, qz], shape (4,) or (N, 4) -> ZYX Euler angles [roll, pitch, yaw] (rad)."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def euler_state_to_quaternion_state(x: Any) -> np.ndarray:
+    """12-state (Euler) -> 13-state (quaternion), shape (12,) or (N, 12)."""
+    x = np.asarray(x, dtype=float)
+    return np.concatenate([x[..., POS], euler_to_quaternion(x[..., EULER]), x[..., VEL], x[..., RATES]], axis=-1)
+
+
+def quaternion_state_to_euler_state(x: Any) -> np.ndarray:
+    """13-state (quaternion) -> 12-state (Euler), shape (13,) or (N, 13)."""
+    x = np.asarray(x, dtype=float)
+    return np.concatenate([x[..., Q_POS], quaternion_to_euler(x[..., Q_QUAT]), x[..., Q_VEL], x[..., Q_RATES]],
+                          axis=-1)
+
+
+def wrap_angle(a: Any) -> Any:
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi

@@ -1,0 +1,45 @@
+"""Small protocols through which :func:`mrctrl.simulate` runs controllers and wind models without
+importing them (``controllers`` plugs in from above; nothing here imports it)."""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class ControlOutput(Protocol):
+    """What a controller step may return instead of a bare array.
+
+    Required: ``omega_squared`` (n,) [rad^2/s^2]. Optional, logged by the simulator when present:
+    ``status`` (an Enum or str), ``solve_time`` [s], ``fallback`` (bool).
+    ``AllocationResult`` and ``MPCResult`` of :mod:`controllers` satisfy it.
+    """
+
+    omega_squared: np.ndarray
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A feedback controller run by :func:`mrctrl.simulate` with a zero-order hold.
+
+    ``period`` [s] is the control period (a multiple of the plant step). ``step(t, state)`` receives the
+    time [s] and the 13-element quaternion state ``[x, y, z, qw, qx, qy, qz, vx, vy, vz, p, q, r]``
+    (see :mod:`mrctrl.conventions`; with sensor noise, the noisy measurement) and returns the rotor
+    command omega^2 (n,) or a :class:`ControlOutput`.
+    """
+
+    period: float
+
+    def step(self, t: float, state: np.ndarray) -> Any: ...
+
+
+@runtime_checkable
+class WindField(Protocol):
+    """Air velocity in E [m/s] on a time grid: ``velocity(t)`` with t (N,) -> (N, 3).
+
+    Stochastic fields draw their noise from the seed they were built with, so the same grid gives the
+    same wind every call (reproducible runs)."""
+
+    def velocity(self, t: np.ndarray) -> np.ndarray: ...
