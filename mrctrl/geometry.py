@@ -71,6 +71,8 @@ def movement_matrix_from_geometry(positions: Any, axes: Any, spins: Any, b: Any,
     """
     n = len(spins)
     if any(_sym(a) for a in (positions, axes, b, d)):
+        positions = positions if _sym(positions) else ca.DM(np.asarray(positions, dtype=float))
+        axes = axes if _sym(axes) else ca.DM(np.asarray(axes, dtype=float))
         cols = []
         for i in range(n):
             p, a = positions[:, i], axes[:, i]
@@ -136,5 +138,5 @@ class Layout:
         """(3, n) unit thrust axes; ``tilt`` [rad] may be a CasADi symbol (defaults to tilt_deg)."""
         tilt = np.radians(self.tilt_deg) if tilt is None else tilt
         chi = np.radians(self.chi_deg)
-        cols = [rotor_axis(c, tilt, self.scheme, self.configuration, s) for c, s in zip(chi, self.signs)]
+        cols = [rotor_axis(c, tilt, self.scheme, self.configuration, s) for c, s in zip(chi, self.signs, strict=True)]
         return ca.horzcat(*cols) if _sym(tilt) else np.column_stack(cols)

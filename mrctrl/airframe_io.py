@@ -1,0 +1,190 @@
+"""Airframes as TOML files (and plain dicts).
+
+Two forms are accepted. A *layout* file follows the paper's parametrisation::
+
+    name = "my-hexa"
+    mass = 2.5                      # kg
+    inertia = [0.0358, 0.0358, 0.0686]   # kg m^2, diagonal, or a 3x3 list
+    thrust_coefficient = 3.13e-5    # N s^2
+    drag_coefficient = 7.5e-7       # N m s^2
+    rotor_inertia = 6e-5            # kg m^2
+    omega_max = 544.5               # rad/s   (or max_rpm = 5200)
+    body_drag = [0.25, 0.25, 0.35]  # N s/m
+    [layout]
+    chi_deg = [0, 180, 120, 300, 60, 240]
+    arm_length = 0.275
+    spins = [1, -1, 1, -1, -1, 1]
+    tilt_deg = 20.0
+    scheme = "tangential"
+
+or lists the rotors explicitly (``[[rotors]]`` tables with ``position``, ``axis``, ``spin``). Unknown keys
+raise :class:`~mrctrl.errors.AirframeError` instead of being ignored (a misspelt key must not silently
+drop a parameter).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomli_w
+
+from .airframe import Airframe, Rotor, airframe_from_layout
+from .conventions import rad_s_to_rpm, rpm_to_rad_s
+from .errors import AirframeError
+from .geometry import Layout
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+_SCALAR_KEYS = {"name", "mass", "inertia", "thrust_coefficient", "drag_coefficient", "rotor_inertia", "omega_min",
+                "omega_max", "body_drag", "failed_rotors"}
+_RPM_KEYS = {"min_rpm", "max_rpm"}
+_LAYOUT_KEYS = {"chi_deg", "arm_length", "spins", "tilt_deg", "scheme", "configuration", "tilt_signs"}
+_ROTOR_KEYS = {"position", "axis", "spin"}
+
+
+def airframe_to_dict(af: Airframe) -> dict[str, Any]:
+    """A plain, TOML-ready dict; :func:`airframe_from_dict` inverts it exactly."""
+    d: dict[str, Any] = {
+        "name": af.name,
+        "mass": af.mass,
+        "inertia": [list(row) for row in af.inertia],
+        "thrust_coefficient": af.thrust_coefficient,
+        "drag_coefficient": af.drag_coefficient,
+        "rotor_inertia": af.rotor_inertia,
+        "omega_min": af.omega_min,
+        "omega_max": af.omega_max,
+        "body_drag": list(af.body_drag),
+        "failed_rotors": list(af.failed_rotors),
+    }
+    if af.layout is not None:
+        lay = af.layout
+        d["layout"] = {"chi_deg": list(lay.chi_deg), "arm_length": lay.arm_length, "spins": list(lay.spins),
+                       "tilt_deg": lay.tilt_deg, "scheme": lay.scheme, "configuration": lay.configuration}
+        if lay.tilt_signs is not None:
+            d["layout"]["tilt_signs"] = list(lay.tilt_signs)
+    else:
+        d["rotors"] = [{"position": list(r.position), "axis": list(r.axis), "spin": r.spin} for r in af.rotors]
+    return d
+
+
+def airframe_from_dict(data: dict[str, Any], source: str = "airframe") -> Airframe:
+    """Build and validate an Airframe from a dict of the file format above."""
+    if not isinstance(data, dict):
+        raise AirframeError(f"{source}: expected a table, got {type(data).__name__}")
+    unknown = set(data) - _SCALAR_KEYS - _RPM_KEYS - {"layout", "rotors"}
+    if unknown:
+        raise AirframeError(f"{source}: unknown key(s) {sorted(unknown)}; allowed: "
+                            f"{sorted(_SCALAR_KEYS | _RPM_KEYS | {'layout', 'rotors'})}")
+    params = {k: v for k, v in data.items() if k in _SCALAR_KEYS}
+    for key, target in (("min_rpm", "omega_min"), ("max_rpm", "omega_max")):
+        if key in data:
+            if target in data:
+                raise AirframeError(f"{source}: give {target} or {key}, not both")
+            params[target] = float(rpm_to_rad_s(data[key]))
+    missing = {"mass", "inertia", "thrust_coefficient", "drag_coefficient"} - set(params)
+    if missing:
+        raise AirframeError(f"{source}: missing required key(s) {sorted(missing)}")
+    if ("layout" in data) == ("rotors" in data):
+        raise AirframeError(f"{source}: give exactly one of [layout] or [[rotors]]")
+    if "layout" in data:
+        lay = data["layout"]
+        if not isinstance(lay, dict):
+            raise AirframeError(f"{source}: [layout] must be a table")
+        bad = set(lay) - _LAYOUT_KEYS
+        if bad:
+            raise AirframeError(f"{source}: unknown [layout] key(s) {sorted(bad)}; allowed: {sorted(_LAYOUT_KEYS)}")
+        try:
+            layout = Layout(
+                chi_deg=tuple(float(c) for c in lay["chi_deg"]),
+                arm_length=float(lay["arm_length"]),
+                spins=tuple(int(s) for s in lay["spins"]),
+                tilt_deg=float(lay.get("tilt_deg", 0.0)),
+                scheme=str(lay.get("scheme", "radial")),
+                configuration=str(lay.get("configuration", "inward")),
+                tilt_signs=tuple(float(s) for s in lay["tilt_signs"]) if "tilt_signs" in lay else None,
+            )
+        except KeyError as exc:
+            raise AirframeError(f"{source}: [layout] is missing {exc.args[0]!r}") from exc
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, AirframeError):
+                raise
+            raise AirframeError(f"{source}: bad [layout] value: {exc}") from exc
+        return airframe_from_layout(layout, **params)
+    rotors = []
+    for i, r in enumerate(data["rotors"]):
+        if not isinstance(r, dict):
+            raise AirframeError(f"{source}: rotor {i + 1} must be a table")
+        bad = set(r) - _ROTOR_KEYS
+        if bad or _ROTOR_KEYS - set(r):
+            raise AirframeError(f"{source}: rotor {i + 1} needs exactly keys {sorted(_ROTOR_KEYS)}, got {sorted(r)}")
+        rotors.append(Rotor(tuple(r["position"]), tuple(r["axis"]), r["spin"]))
+    return Airframe(rotors=tuple(rotors), **params)
+
+
+def load_airframe(path: str | Path) -> Airframe:
+    """Read an airframe TOML file; errors name the file and the offending key or value."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise AirframeError(f"cannot read airframe file {str(path)!r}: {exc.strerror}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise AirframeError(f"{path}: invalid TOML: {exc}") from exc
+    return airframe_from_dict(data, source=str(path))
+
+
+def save_airframe(af: Airframe, path: str | Path) -> Path:
+    """Write an airframe as TOML (loads back equal)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    d = airframe_to_dict(af)
+    header = (f"# mrctrl airframe {af.name!r}: SI units (kg, m, s, rad); max speed "
+              f"{float(rad_s_to_rpm(af.omega_max)):.0f} rpm; conventions in mrctrl/conventions.py\n")
+    path.write_text(header + tomli_w.dumps(_plain(d)))
+    return path
+
+
+def _plain(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def resolve_airframe(spec: str | None, tilt_deg: float | None = None, scheme: str | None = None,
+                     configuration: str | None = None) -> Airframe:
+    """CLI helper: a preset name (with tilt/scheme) or a path to a .toml file; None is the default."""
+    from . import airframes
+
+    if spec is not None and (spec.endswith(".toml") or Path(spec).is_file()):
+        if tilt_deg is not None or scheme is not None:
+            af = load_airframe(spec)
+            if af.layout is None:
+                raise AirframeError(f"{spec}: --tilt/--scheme need a [layout] airframe file")
+            import dataclasses
+
+            lay = dataclasses.replace(af.layout, tilt_deg=af.layout.tilt_deg if tilt_deg is None else tilt_deg,
+                                      scheme=scheme or af.layout.scheme,
+                                      configuration=configuration or af.layout.configuration)
+            return airframe_from_layout(lay, **{k: v for k, v in airframe_to_dict(af).items()
+                                                if k not in ("layout", "rotors")})
+        return load_airframe(spec)
+    kw: dict[str, Any] = {}
+    if tilt_deg is not None:
+        kw["tilt_deg"] = tilt_deg
+    if scheme is not None:
+        kw["scheme"] = scheme
+    if configuration is not None:
+        kw["configuration"] = configuration
+    return airframes.get(spec or "default", **kw)

@@ -1,0 +1,94 @@
+"""The core model's section of ``mrctrl paper``: E_B for the Table 1 tilt angles and the Table 2 run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import airframes
+from .conventions import WRENCH_LABELS
+from .model import build_model
+from .scenarios import PAPER_TABLE2_RPM, run_paper_table2
+from .trim import hover_trim
+
+TABLE1_TILTS_DEG: tuple[float, ...] = (0, 2, 4, 6, 8, 10, 12, 15, 18, 20)
+"""The tilt angles of the paper's Table 1 [deg]."""
+
+
+def _matrix_md(E: np.ndarray) -> str:
+    head = "| | " + " | ".join(f"M{i + 1}" for i in range(E.shape[1])) + " |"
+    sep = "|---" * (E.shape[1] + 1) + "|"
+    rows = [f"| {lab} | " + " | ".join(f"{v:.3e}" for v in row) + " |"
+            for lab, row in zip(WRENCH_LABELS, E, strict=True)]
+    return "\n".join([head, sep, *rows])
+
+
+def table2_metrics(res) -> dict[str, float]:
+    """The numbers that characterise the Table 2 run (asserted in the tests)."""
+    i5 = int(np.searchsorted(res.t, 5.0))
+    pos, eul = res.position, res.euler
+    return {
+        "max_position_drift_0_5s_m": float(np.abs(pos[: i5 + 1]).max()),
+        "dx_5_10s_m": float(pos[-1, 0] - pos[i5, 0]),
+        "dz_5_10s_m": float(pos[-1, 2] - pos[i5, 2]),
+        "max_abs_y_m": float(np.abs(pos[:, 1]).max()),
+        "max_abs_yaw_deg": float(np.degrees(np.abs(eul[:, 2]).max())),
+        "pitch_at_10s_deg": float(np.degrees(eul[-1, 1])),
+    }
+
+
+def core_section(out_dir: Path, progress: bool = True) -> str:
+    """Write the figures of the core section into ``out_dir`` and return its Markdown."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    af = airframes.default()
+    model = build_model(af)
+    lines = ["## 1. Model: movement matrix and the Table 2 run", ""]
+    lines += [
+        f"Default airframe: the paper's Hexa X (Fig. 3), PX4 numbering, mass {af.mass:.4f} kg "
+        f"(derived so that 3480 rpm is a hover), b = {af.thrust_coefficient:g} N s², "
+        f"d = {af.drag_coefficient:g} N m s², arm {af.layout.arm_length} m. Tilted variants use eq. 9 with "
+        "CR of eq. 11 (inward), the paper's analysed case.",
+        "",
+        "### E_B of the flat Hexa X (eqs. 12–16), per unit ω² [N/(rad/s)², N m/(rad/s)²]",
+        "",
+        _matrix_md(af.movement_matrix()),
+        "",
+        "### E_B against the tilt angle (Table 1)",
+        "",
+        "| γ [deg] | rank | singular values | condition number | hover rpm |",
+        "|---|---|---|---|---|",
+    ]
+    for g in TABLE1_TILTS_DEG:
+        E = np.array(model.movement_matrix(np.radians(g)))
+        sv = np.linalg.svd(E, compute_uv=False)
+        rank = int(np.sum(sv > sv[0] * 1e-9))
+        cond = sv[0] / sv[-1] if sv[-1] > sv[0] * 1e-12 else float("inf")
+        rpm = hover_trim(airframes.default(tilt_deg=g)).rpm[0]
+        lines.append(f"| {g:g} | {rank} | {', '.join(f'{s:.2e}' for s in sv)} | {cond:.3g} | {rpm:.1f} |")
+    res = run_paper_table2(af, progress=progress)
+    res.to_csv(out_dir / "table2_trajectory.csv")
+    res.plot(out_dir / "fig9_table2_position.png",
+             title="Table 2 run: 3480 rpm, then front rotors -1 rpm / rear +1 rpm at 5 s")
+    m = table2_metrics(res)
+    lines += [
+        "",
+        "Rank 4 at γ = 0 (no direct Fx, Fy: under-actuated), rank 6 for every γ > 0. Rank alone does not say "
+        "how much decoupled authority a design has: see the analysis section.",
+        "",
+        "### Table 2 run (Fig. 9)",
+        "",
+        f"Rotor speeds 0–5 s: {list(PAPER_TABLE2_RPM[0])} rpm; 5–10 s: {list(PAPER_TABLE2_RPM[1])} rpm "
+        f"(status: {res.status.value}).",
+        "",
+        f"* position drift during the first 5 s: {m['max_position_drift_0_5s_m']:.2e} m (a hover)",
+        f"* 5–10 s: X moves {m['dx_5_10s_m']:+.2f} m forward, Z changes {m['dz_5_10s_m']:+.2f} m "
+        f"(drop in height), pitch reaches {m['pitch_at_10s_deg']:.1f}° nose down",
+        f"* lateral drift max |Y| = {m['max_abs_y_m']:.1e} m, max |yaw| = {m['max_abs_yaw_deg']:.1e}°",
+        "",
+        "![Table 2 run](fig9_table2_position.png)",
+        "",
+        "Data: [table2_trajectory.csv](table2_trajectory.csv).",
+        "",
+    ]
+    return "\n".join(lines)
