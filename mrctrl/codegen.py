@@ -22,6 +22,7 @@ DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
 
 
 def cache_dir() -> Path:
+    """The folder of cached compiled libraries (created if missing)."""
     root = os.environ.get("MRCTRL_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "mrctrl")
     path = Path(root)
     path.mkdir(parents=True, exist_ok=True)

@@ -36,6 +36,7 @@ def _sym(x: Any) -> bool:
 
 
 def check_scheme(scheme: str, configuration: str = "inward") -> None:
+    """Raise AirframeError unless ``scheme`` and ``configuration`` are known names."""
     if scheme not in TILT_SCHEMES:
         raise AirframeError(f"scheme must be one of {TILT_SCHEMES}, got {scheme!r}")
     if configuration not in CONFIGURATIONS:

@@ -15,6 +15,7 @@ PAPER_TABLE2_RPM: tuple[tuple[float, ...], tuple[float, ...]] = (
 
 
 def paper_table2_schedule() -> RpmSchedule:
+    """The rpm schedule of Table 2 as an :class:`RpmSchedule`."""
     return RpmSchedule((0.0, 5.0), PAPER_TABLE2_RPM)
 
 

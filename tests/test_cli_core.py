@@ -1,0 +1,51 @@
+"""The core commands: mrctrl info, mrctrl simulate (and the paper job in tests/test_paper.py)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from mrctrl import airframes
+from mrctrl.airframe_io import save_airframe
+from mrctrl.cli import main
+
+
+def test_info_json(capsys):
+    assert main(["info", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for key in ("movement_matrix", "rank", "singular_values", "hover_rpm", "mass"):
+        assert key in d
+    np.testing.assert_allclose(d["movement_matrix"], airframes.default().movement_matrix())
+    assert d["rank"] == 4
+    np.testing.assert_allclose(d["hover_rpm"], 3480.0)
+
+
+def test_info_tilted_and_from_file(capsys, tmp_path):
+    assert main(["info", "--tilt", "20", "--scheme", "tangential", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["rank"] == 6 and d["scheme"] == "tangential" and d["tilt_deg"] == 20
+    path = save_airframe(airframes.octo_x(10), tmp_path / "octo.toml")
+    assert main(["info", "--airframe", str(path), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_rotors"] == 8
+    assert main(["info"]) == 0
+    assert "rank 4" in capsys.readouterr().out
+
+
+def test_info_bad_preset_is_a_clear_error(capsys):
+    assert main(["info", "--airframe", "hexa_y"]) == 2
+    assert "unknown airframe preset 'hexa_y'" in capsys.readouterr().err
+
+
+def test_simulate_paper_table2(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--scenario", "paper-table2", "--out", str(out)]) == 0
+    with open(out / "trajectory.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {"t", "x", "y", "z", "roll", "pitch", "yaw"} <= set(rows[0])
+    assert float(rows[-1]["t"]) == pytest.approx(10.0)
+    assert float(rows[-1]["x"]) > 2.0 and float(rows[-1]["z"]) < -0.3
+    assert (out / "position.png").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
