@@ -173,25 +173,29 @@ class NoWind(_WindBase):
         return "none"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class SteadyWind(_WindBase):
-    """Constant air velocity ``velocity`` = (vx, vy, vz) in E [m/s] (the direction the air moves to)."""
+    """Constant air velocity (vx, vy, vz) in E [m/s] (the direction the air moves to).
 
-    velocity_e: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    Constructed as ``SteadyWind(velocity=(vx, vy, vz))``; stored as ``air_velocity`` because
+    ``velocity`` is the WindField method.
+    """
+
+    air_velocity: tuple[float, float, float]
 
     def __init__(self, velocity: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
-        object.__setattr__(self, "velocity_e", _vector3("SteadyWind.velocity [m/s]", velocity))
+        object.__setattr__(self, "air_velocity", _vector3("SteadyWind.velocity [m/s]", velocity))
 
     def velocity(self, t: np.ndarray) -> np.ndarray:
         """Air velocity in E [m/s], (N, 3), the same in every row, for t (N,) [s]."""
-        return np.tile(np.asarray(self.velocity_e), (_time_grid(t).size, 1))
+        return np.tile(np.asarray(self.air_velocity), (_time_grid(t).size, 1))
 
     def describe(self) -> str:
-        vx, vy, vz = self.velocity_e
+        vx, vy, vz = self.air_velocity
         return f"steady wind ({vx:g}, {vy:g}, {vz:g}) m/s in E"
 
     def to_spec(self) -> str:
-        return "steady:" + ",".join(_num(v) for v in self.velocity_e)
+        return "steady:" + ",".join(_num(v) for v in self.air_velocity)
 
 
 @dataclass(frozen=True)

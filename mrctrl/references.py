@@ -1,0 +1,475 @@
+"""Reference trajectories in E (Z up): hover, step, circle, figure-eight and the lateral full-pose manoeuvre.
+
+Each reference is a frozen, validated dataclass with a ``name`` and
+    ``sample(t)`` -> :class:`ReferenceSample` for t scalar or (N,) [s]: always 2-D arrays, (N, 3) per
+        signal (N = 1 for a scalar t);
+    ``at(t)`` -> :class:`ReferencePoint` for one time: 1-D arrays, (3,) per signal.
+Signals: position [m], velocity [m/s], acceleration [m/s^2] in E; ZYX Euler angles [roll, pitch, yaw]
+[rad] and their time derivatives [rad/s]. Velocities and accelerations are the exact analytic derivatives.
+Every reference here keeps the attitude level (roll = pitch = 0) at a constant yaw, so the Euler rates
+and body rates are zero; a flat multirotor can only follow the translation approximately (it has to
+tilt to accelerate), a fully actuated one can follow the full pose.
+
+Smooth starts: the circle and the figure-eight ramp their phase rate up from zero over ``ramp`` seconds
+with a quintic smooth step, so velocity and acceleration start at zero and are continuous (no infinite
+acceleration at t = 0); before t = 0 they hold the starting point. The lateral manoeuvre is a
+minimum-jerk (quintic) profile, at rest at both ends. The step is a true position step (velocity zero,
+the Dirac impulse at the step is not represented).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .conventions import euler_to_quaternion
+from .errors import InputError
+
+
+# ----------------------------------------------------------------------------------------- helpers
+def _finite(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a number, got {value!r}") from exc
+    if not math.isfinite(v):
+        raise InputError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
+    v = _finite(name, value)
+    if v < 0 or (v == 0 and not allow_zero):
+        raise InputError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+    return v
+
+
+def _vector3(name: str, value: Any) -> tuple[float, float, float]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be 3 numbers, got {value!r}") from exc
+    if arr.size != 3 or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must be 3 finite numbers, got {value!r}")
+    return float(arr[0]), float(arr[1]), float(arr[2])
+
+
+def _times(t: Any) -> np.ndarray:
+    try:
+        arr = np.asarray(t, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"t must be a time or an array of times [s], got {t!r}") from exc
+    if arr.ndim > 1:
+        raise InputError(f"t must be a scalar or a 1-D array of times [s], got shape {arr.shape}")
+    arr = arr.reshape(-1)
+    if not np.all(np.isfinite(arr)):
+        raise InputError("t must be finite, got non-finite times")
+    return arr
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _body_rates(euler: np.ndarray, euler_rate: np.ndarray) -> np.ndarray:
+    """omega^B = T(eta)^-1 eta_dot for ZYX angles (rows of (N, 3))."""
+    roll, pitch = euler[:, 0], euler[:, 1]
+    cf, sf, ct, st = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    dr, dp, dy = euler_rate[:, 0], euler_rate[:, 1], euler_rate[:, 2]
+    return np.column_stack([dr - st * dy, cf * dp + sf * ct * dy, -sf * dp + cf * ct * dy])
+
+
+def _smooth_step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Quintic minimum-jerk step s(x) = 10x^3 - 15x^4 + 6x^5 on x clipped to [0, 1], with s' and s''."""
+    x = np.clip(x, 0.0, 1.0)
+    s = x**3 * (10.0 - 15.0 * x + 6.0 * x**2)
+    ds = 30.0 * x**2 * (1.0 - x) ** 2
+    dds = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x)
+    return s, ds, dds
+
+
+def _ramped_phase(t: np.ndarray, rate: float, ramp: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Phase phi(t) [rad] with phi(t<=0) = 0 whose rate rises from 0 to ``rate`` [rad/s] over ``ramp`` [s]
+    as the quintic smooth step, then stays constant: phi = rate (t - ramp / 2) after the ramp. Returns
+    (phi, phi', phi'')."""
+    if ramp == 0.0:
+        on = t > 0.0
+        return np.where(on, rate * t, 0.0), np.where(on, rate, 0.0), np.zeros_like(t)
+    x = np.clip(t / ramp, 0.0, 1.0)
+    s, ds, _ = _smooth_step(x)
+    during = rate * ramp * x**4 * (2.5 - 3.0 * x + x**2)  # rate * ramp * int_0^x s
+    phi = np.where(t >= ramp, rate * (t - 0.5 * ramp), during)
+    return phi, rate * s, rate * ds / ramp
+
+
+# ----------------------------------------------------------------------------------------- samples
+@dataclass(frozen=True, eq=False)
+class ReferencePoint:
+    """The reference at one time t [s]: position, velocity, acceleration in E (3,) [m, m/s, m/s^2];
+    euler [roll, pitch, yaw] (3,) [rad], ZYX; euler_rate (3,) [rad/s]."""
+
+    t: float
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    euler: np.ndarray
+    euler_rate: np.ndarray
+
+    @property
+    def body_rates(self) -> np.ndarray:
+        """Body rates omega^B [p, q, r] (3,) [rad/s] from the Euler rates."""
+        return _body_rates(self.euler[None], self.euler_rate[None])[0]
+
+    def euler_state(self) -> np.ndarray:
+        """12-state [x, y, z, roll, pitch, yaw, vx, vy, vz, p, q, r] (see mrctrl.conventions)."""
+        return np.concatenate([self.position, self.euler, self.velocity, self.body_rates])
+
+    def quaternion_state(self) -> np.ndarray:
+        """13-state [x, y, z, qw, qx, qy, qz, vx, vy, vz, p, q, r]."""
+        return np.concatenate([self.position, euler_to_quaternion(self.euler), self.velocity, self.body_rates])
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceSample:
+    """The reference on a time grid: t (N,) [s]; position, velocity, acceleration (N, 3) in E
+    [m, m/s, m/s^2]; euler (N, 3) [roll, pitch, yaw] [rad], ZYX; euler_rate (N, 3) [rad/s].
+    Arrays are read-only."""
+
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    euler: np.ndarray
+    euler_rate: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = _frozen(self.t).reshape(-1)
+        object.__setattr__(self, "t", t)
+        for name in ("position", "velocity", "acceleration", "euler", "euler_rate"):
+            arr = _frozen(getattr(self, name))
+            if arr.shape != (t.size, 3):
+                raise InputError(f"ReferenceSample.{name} must have shape ({t.size}, 3), got {arr.shape}")
+            object.__setattr__(self, name, arr)
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def body_rates(self) -> np.ndarray:
+        """Body rates omega^B [p, q, r] (N, 3) [rad/s] from the Euler rates."""
+        return _body_rates(self.euler, self.euler_rate)
+
+    def euler_state(self) -> np.ndarray:
+        """(N, 12) states [x, y, z, roll, pitch, yaw, vx, vy, vz, p, q, r]."""
+        return np.hstack([self.position, self.euler, self.velocity, self.body_rates])
+
+    def quaternion_state(self) -> np.ndarray:
+        """(N, 13) states [x, y, z, qw, qx, qy, qz, vx, vy, vz, p, q, r]."""
+        return np.hstack([self.position, euler_to_quaternion(self.euler), self.velocity, self.body_rates])
+
+    def point(self, index: int) -> ReferencePoint:
+        """The sample at one grid index as a :class:`ReferencePoint`."""
+        if not -len(self) <= index < len(self):
+            raise InputError(f"index must be in [-{len(self)}, {len(self) - 1}], got {index!r}")
+        return ReferencePoint(float(self.t[index]), self.position[index], self.velocity[index],
+                              self.acceleration[index], self.euler[index], self.euler_rate[index])
+
+
+# ----------------------------------------------------------------------------------------- references
+class Reference:
+    """Base of every reference: ``name``, ``sample(t)``, ``at(t)``, ``initial_state()``,
+    ``suggested_duration`` [s], ``describe()``. Subclasses give the translation and a constant ``yaw`` [rad]."""
+
+    name: ClassVar[str]
+    yaw: float
+
+    def _translation(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError  # pragma: no cover
+
+    def sample(self, t: Any) -> ReferenceSample:
+        """The reference at times t, scalar or (N,) [s]; always (N, 3) arrays (N = 1 for a scalar)."""
+        times = _times(t)
+        p, v, a = self._translation(times)
+        euler = np.zeros((times.size, 3))
+        euler[:, 2] = self.yaw
+        return ReferenceSample(times, p, v, a, euler, np.zeros((times.size, 3)))
+
+    def at(self, t: float) -> ReferencePoint:
+        """The reference at one time t [s], as (3,) arrays."""
+        times = _times(t)
+        if times.size != 1:
+            raise InputError(f"at(t) takes one time [s], got {times.size} (use sample(t) for a grid)")
+        return self.sample(times).point(0)
+
+    def initial_state(self) -> np.ndarray:
+        """13-state quaternion state at rest on the reference at t = 0 (the consistent simulation x0)."""
+        return self.at(0.0).quaternion_state()
+
+    @property
+    def suggested_duration(self) -> float:  # pragma: no cover - overridden
+        """A simulation length [s] that shows the whole reference."""
+        raise NotImplementedError
+
+    def describe(self) -> str:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+
+def _check_yaw(ref: Any) -> None:
+    object.__setattr__(ref, "yaw", _finite(f"{type(ref).__name__}.yaw [rad]", ref.yaw))
+
+
+def _constant(point: tuple[float, float, float], n: int) -> np.ndarray:
+    return np.tile(np.asarray(point, dtype=float), (n, 1))
+
+
+@dataclass(frozen=True)
+class Hover(Reference):
+    """Hold ``position`` in E [m] at heading ``yaw`` [rad], level."""
+
+    name: ClassVar[str] = "hover"
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", _vector3("Hover.position [m]", self.position))
+        _check_yaw(self)
+
+    def _translation(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        zeros = np.zeros((t.size, 3))
+        return _constant(self.position, t.size), zeros, zeros.copy()
+
+    @property
+    def suggested_duration(self) -> float:
+        return 10.0
+
+    def describe(self) -> str:
+        return "hover at ({:g}, {:g}, {:g}) m".format(*self.position)
+
+
+@dataclass(frozen=True)
+class Step(Reference):
+    """Position step from ``start`` to ``target`` (E, [m]) at ``time`` [s] (target from t >= time on);
+    velocity and acceleration are zero (the impulse at the step is not represented); level, ``yaw``."""
+
+    name: ClassVar[str] = "step"
+    target: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    time: float = 1.0
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "target", _vector3("Step.target [m]", self.target))
+        object.__setattr__(self, "start", _vector3("Step.start [m]", self.start))
+        object.__setattr__(self, "time", _finite("Step.time [s]", self.time))
+        _check_yaw(self)
+
+    def _translation(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        after = (t >= self.time)[:, None]
+        p = np.where(after, np.asarray(self.target), np.asarray(self.start))
+        zeros = np.zeros((t.size, 3))
+        return p, zeros, zeros.copy()
+
+    @property
+    def suggested_duration(self) -> float:
+        return max(self.time, 0.0) + 5.0
+
+    def describe(self) -> str:
+        return ("step from ({:g}, {:g}, {:g}) to ({:g}, {:g}, {:g}) m".format(*self.start, *self.target)
+                + f" at t = {self.time:g} s")
+
+
+@dataclass(frozen=True)
+class Circle(Reference):
+    """Horizontal circle of ``radius`` [m] about ``center`` (E, [m]), counter-clockwise seen from above
+    (about +Z_E), one lap per ``period`` [s] once the phase rate has ramped up over ``ramp`` [s]
+    (quintic smooth step; ramp = 0: the speed jumps at t = 0).
+
+    Start point (t <= 0): the point of the circle nearest the origin of E; when the centre is above or
+    at the origin (every point equally near) the +X point, center + (radius, 0, 0). Start the vehicle at
+    rest there (:meth:`initial_state`). Periodic with ``period`` after the ramp.
+    """
+
+    name: ClassVar[str] = "circle"
+    radius: float = 1.0
+    period: float = 8.0
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ramp: float = 2.0
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "radius", _positive("Circle.radius [m]", self.radius))
+        set_(self, "period", _positive("Circle.period [s]", self.period))
+        set_(self, "center", _vector3("Circle.center [m]", self.center))
+        set_(self, "ramp", _positive("Circle.ramp [s]", self.ramp, allow_zero=True))
+        _check_yaw(self)
+
+    @property
+    def start_angle(self) -> float:
+        """Angle [rad] about +Z_E of the start point seen from the centre."""
+        cx, cy, _ = self.center
+        return math.atan2(-cy, -cx) if math.hypot(cx, cy) > 1e-12 else 0.0
+
+    def _translation(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        phi, dphi, ddphi = _ramped_phase(t, 2.0 * np.pi / self.period, self.ramp)
+        ang = self.start_angle + phi
+        c, s = np.cos(ang), np.sin(ang)
+        r = self.radius
+        zeros = np.zeros_like(t)
+        p = np.column_stack([r * c, r * s, zeros]) + np.asarray(self.center)
+        v = np.column_stack([-r * s * dphi, r * c * dphi, zeros])
+        a = np.column_stack([-r * s * ddphi - r * c * dphi**2, r * c * ddphi - r * s * dphi**2, zeros])
+        return p, v, a
+
+    @property
+    def speed(self) -> float:
+        """Speed after the ramp [m/s]: 2 pi radius / period."""
+        return 2.0 * np.pi * self.radius / self.period
+
+    @property
+    def suggested_duration(self) -> float:
+        return self.ramp + 2.0 * self.period
+
+    def describe(self) -> str:
+        return (f"circle r = {self.radius:g} m, period {self.period:g} s ({self.speed:.3g} m/s), centre "
+                "({:g}, {:g}, {:g}) m".format(*self.center) + f", ramp {self.ramp:g} s")
+
+
+@dataclass(frozen=True)
+class FigureEight(Reference):
+    """Horizontal figure-eight (a lemniscate of Gerono) through ``center`` (E, [m]) at t = 0:
+    x = center_x + size_x / 2 sin(phi), y = center_y + size_y / 2 sin(2 phi), z = center_z, so it spans
+    ``size_x`` by ``size_y`` [m]; one figure per ``period`` [s] once the phase rate has ramped up over
+    ``ramp`` [s] (quintic smooth step; ramp = 0: the speed jumps at t = 0). It starts at rest at the
+    centre (the origin by default), so a vehicle at rest there is consistent; periodic after the ramp.
+    """
+
+    name: ClassVar[str] = "figure8"
+    size_x: float = 2.0
+    size_y: float = 1.0
+    period: float = 10.0
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ramp: float = 2.0
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "size_x", _positive("FigureEight.size_x [m]", self.size_x))
+        set_(self, "size_y", _positive("FigureEight.size_y [m]", self.size_y))
+        set_(self, "period", _positive("FigureEight.period [s]", self.period))
+        set_(self, "center", _vector3("FigureEight.center [m]", self.center))
+        set_(self, "ramp", _positive("FigureEight.ramp [s]", self.ramp, allow_zero=True))
+        _check_yaw(self)
+
+    def _translation(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        phi, dphi, ddphi = _ramped_phase(t, 2.0 * np.pi / self.period, self.ramp)
+        ax, ay = 0.5 * self.size_x, 0.5 * self.size_y
+        s1, c1, s2, c2 = np.sin(phi), np.cos(phi), np.sin(2 * phi), np.cos(2 * phi)
+        zeros = np.zeros_like(t)
+        p = np.column_stack([ax * s1, ay * s2, zeros]) + np.asarray(self.center)
+        v = np.column_stack([ax * c1 * dphi, 2 * ay * c2 * dphi, zeros])
+        a = np.column_stack([ax * (c1 * ddphi - s1 * dphi**2), ay * (2 * c2 * ddphi - 4 * s2 * dphi**2), zeros])
+        return p, v, a
+
+    @property
+    def suggested_duration(self) -> float:
+        return self.ramp + 2.0 * self.period
+
+    def describe(self) -> str:
+        return (f"figure-eight {self.size_x:g} x {self.size_y:g} m, period {self.period:g} s, centre "
+                "({:g}, {:g}, {:g}) m".format(*self.center) + f", ramp {self.ramp:g} s")
+
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class Lateral(Reference):
+    """The full-pose manoeuvre: translate by ``distance`` [m] along ``axis`` of E ('x', 'y' or 'z';
+    sideways +Y_E by default) from ``start`` [m], with a minimum-jerk (quintic) profile over ``duration``
+    [s] beginning at ``start_time`` [s], while holding roll = pitch = 0 and yaw = ``yaw``. At rest at
+    both ends; peak speed 15/8 distance / duration at mid-manoeuvre. A flat multirotor must tilt to
+    accelerate sideways, so only a fully actuated (e.g. tilted-rotor) design can follow it exactly.
+    """
+
+    name: ClassVar[str] = "lateral"
+    distance: float = 1.0
+    duration: float = 3.0
+    start_time: float = 1.0
+    axis: str = "y"
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "distance", _finite("Lateral.distance [m]", self.distance))
+        set_(self, "duration", _positive("Lateral.duration [s]", self.duration))
+        set_(self, "start_time", _finite("Lateral.start_time [s]", self.start_time))
+        axis = self.axis.strip().lower() if isinstance(self.axis, str) else self.axis
+        if axis not in _AXES:
+            raise InputError(f"Lateral.axis must be one of {list(_AXES)}, got {self.axis!r}")
+        set_(self, "axis", axis)
+        set_(self, "start", _vector3("Lateral.start [m]", self.start))
+        _check_yaw(self)
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vector of the translation axis in E (3,)."""
+        return np.eye(3)[_AXES[self.axis]]
+
+    def _translation(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, ds, dds = _smooth_step((t - self.start_time) / self.duration)
+        e = self.direction * self.distance
+        p = np.asarray(self.start) + s[:, None] * e
+        v = (ds / self.duration)[:, None] * e
+        a = (dds / self.duration**2)[:, None] * e
+        return p, v, a
+
+    @property
+    def suggested_duration(self) -> float:
+        return max(self.start_time, 0.0) + self.duration + 2.0
+
+    def describe(self) -> str:
+        return (f"lateral {self.distance:g} m along {self.axis.upper()}_E in {self.duration:g} s from "
+                f"t = {self.start_time:g} s, level attitude")
+
+
+# ----------------------------------------------------------------------------------------- registry
+REFERENCES: dict[str, type[Reference]] = {
+    "hover": Hover,
+    "step": Step,
+    "circle": Circle,
+    "figure8": FigureEight,
+    "lateral": Lateral,
+}
+"""Reference classes by name (the names of ``mrctrl track --trajectory``)."""
+
+ALIASES: dict[str, str] = {"figure-eight": "figure8"}
+
+
+def get_reference(name: str, **kwargs: Any) -> Reference:
+    """The reference ``name`` ('hover', 'step', 'circle', 'figure8' or 'figure-eight', 'lateral') built with
+    ``kwargs`` (its dataclass fields). Unknown names or keywords raise InputError listing the valid ones."""
+    key = name.strip().lower() if isinstance(name, str) else name
+    key = ALIASES.get(key, key)
+    if key not in REFERENCES:
+        known = list(REFERENCES) + list(ALIASES)
+        raise InputError(f"unknown reference {name!r}; known: {', '.join(known)}")
+    cls = REFERENCES[key]
+    accepted = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(kwargs) - set(accepted))
+    if unknown:
+        raise InputError(f"unknown parameter(s) {unknown} for reference {key!r}; accepted: {', '.join(accepted)}")
+    return cls(**kwargs)
+
+
+__all__ = [
+    "Reference", "ReferencePoint", "ReferenceSample", "Hover", "Step", "Circle", "FigureEight", "Lateral",
+    "REFERENCES", "ALIASES", "get_reference",
+]
