@@ -1,0 +1,308 @@
+"""Figures of a tilt sweep (PNG, matplotlib's object API on the Agg canvas: no GUI, no global state).
+
+=========================== ========================================================================
+file                        content
+=========================== ========================================================================
+``force_maps.png``          Fig. 5 analogue: max force along +X, +Y, +Z against gamma, unconstrained
+                            (solid) and at zero moment with the weight supported (dashed), per scheme
+``torque_maps.png``         Fig. 6 analogue: max torque about X, Y, Z, unconstrained and decoupled
+``lateral_authority.png``   the smallest zero-moment lateral force / weight against gamma (log scale)
+``zero_moment_polytope.png`` volume of the zero-moment force polytope (and of the force zonotope)
+                            against gamma, and its section at hover (Fz = m g) in the Fx-Fy plane
+``force_ellipsoids_<s>.png`` Fig. 7 analogue: force ellipsoid inside the exact force zonotope, with the
+                            zero-moment force polytope, per angle
+``torque_ellipsoids.png``   Fig. 8 analogue: torque ellipsoid inside the exact torque zonotope
+=========================== ========================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from scipy.spatial import ConvexHull, QhullError
+
+from mrctrl.airframe import Airframe
+
+from .ellipsoids import Ellipsoid, force_ellipsoid, torque_ellipsoid
+from .sweep import SweepResult
+from .wrench_set import WrenchSet
+
+_COLORS = {"radial": "tab:blue", "radial-inward": "tab:blue", "radial-outward": "tab:green",
+           "tangential": "tab:red"}
+_DPI = 110
+
+
+def _color(scheme: str, k: int) -> str:
+    return _COLORS.get(scheme, f"C{k}")
+
+
+def _save(fig: Figure, path: str | Path | None) -> Figure:
+    if path is not None:
+        fig.savefig(str(path), dpi=_DPI)
+    return fig
+
+
+def _scheme_label(result: SweepResult, scheme: str) -> str:
+    if scheme == "radial":
+        reports = result.by_scheme(scheme)
+        if reports and reports[0].configuration:
+            return f"radial ({reports[0].configuration})"
+    return scheme
+
+
+def plot_force_maps(result: SweepResult, path: str | Path | None = None) -> Figure:
+    """Fig. 5 analogue (see the module docstring)."""
+    fig = Figure(figsize=(13, 4.2), layout="constrained")
+    axes = fig.subplots(1, 3)
+    tilts = np.asarray(result.tilts)
+    for ax, label in zip(axes, ("+x", "+y", "+z"), strict=True):
+        for k, scheme in enumerate(result.schemes):
+            c = _color(scheme, k)
+            name = _scheme_label(result, scheme)
+            ax.plot(tilts, result.series(scheme, f"max_force_unconstrained:{label}"), "-o", color=c, ms=4,
+                    label=f"{name}: unconstrained")
+            ax.plot(tilts, result.series(scheme, f"max_force_zero_moment:{label}"), "--s", color=c, ms=4,
+                    mfc="white", label=f"{name}: zero moment, weight held")
+        ax.set_xlabel("tilt angle γ [deg]")
+        ax.set_ylabel(f"max force along {label.upper()}_B [N]")
+        ax.set_title(f"Max force along {label.upper()}")
+        ax.grid(True, alpha=0.3)
+    weight = result.reports[0].weight
+    axes[2].axhline(weight, color="k", lw=0.8, ls=":", label=f"weight m g = {weight:.1f} N")
+    axes[0].legend(fontsize=7, loc="upper left")
+    axes[2].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"Maximum available force against tilt angle ({result.factory_name})")
+    return _save(fig, path)
+
+
+def plot_torque_maps(result: SweepResult, path: str | Path | None = None) -> Figure:
+    """Fig. 6 analogue (see the module docstring)."""
+    fig = Figure(figsize=(13, 4.2), layout="constrained")
+    axes = fig.subplots(1, 3)
+    tilts = np.asarray(result.tilts)
+    for ax, label in zip(axes, ("+x", "+y", "+z"), strict=True):
+        for k, scheme in enumerate(result.schemes):
+            c = _color(scheme, k)
+            name = _scheme_label(result, scheme)
+            ax.plot(tilts, result.series(scheme, f"max_torque_unconstrained:{label}"), "-o", color=c, ms=4,
+                    label=f"{name}: unconstrained")
+            ax.plot(tilts, result.series(scheme, f"max_torque_decoupled:{label}"), "--s", color=c, ms=4,
+                    mfc="white", label=f"{name}: hover force held")
+        ax.set_xlabel("tilt angle γ [deg]")
+        ax.set_ylabel(f"max torque about {label[1].upper()}_B [N m]")
+        ax.set_title(f"Max torque about {label[1].upper()} ({label[0]})")
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"Maximum available torque against tilt angle ({result.factory_name})")
+    return _save(fig, path)
+
+
+def plot_lateral_authority(result: SweepResult, path: str | Path | None = None,
+                           useful: float = 0.05) -> Figure:
+    """Lateral authority (smallest of the +-X/+-Y zero-moment forces / weight) against gamma, log scale."""
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    tilts = np.asarray(result.tilts)
+    floor = 1e-5
+    for k, scheme in enumerate(result.schemes):
+        la = result.series(scheme, "lateral_authority") * 100
+        ax.semilogy(tilts, np.maximum(la, floor * 100), "-o", color=_color(scheme, k),
+                    label=_scheme_label(result, scheme))
+    ax.axhline(useful * 100, color="k", ls="--", lw=0.8, label=f"{useful:.0%} of weight")
+    ax.set_xlabel("tilt angle γ [deg]")
+    ax.set_ylabel("lateral force at zero moment [% of weight]")
+    ax.set_title("Lateral authority at hover (0 plotted at the floor)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def plot_zero_moment_polytope(result: SweepResult, path: str | Path | None = None,
+                              section_tilts: Sequence[float] | None = None) -> Figure:
+    """Zero-moment force polytope volume against gamma and its hover section (Fx, Fy at Fz = m g)."""
+    n_s = len(result.schemes)
+    fig = Figure(figsize=(5 + 4.2 * n_s, 4.6), layout="constrained")
+    axes = fig.subplots(1, 1 + n_s)
+    tilts = np.asarray(result.tilts)
+    ax = axes[0]
+    for k, scheme in enumerate(result.schemes):
+        c = _color(scheme, k)
+        name = _scheme_label(result, scheme)
+        vz = result.series(scheme, "zero_moment_force_polytope_volume")
+        ax.semilogy(tilts, np.where(vz > 0, vz, np.nan), "-o", color=c, label=f"{name}: zero-moment polytope")
+        vzon = result.series(scheme, "force_zonotope_volume")
+        ax.semilogy(tilts, np.where(vzon > 0, vzon, np.nan), ":", color=c, label=f"{name}: force zonotope")
+    ax.set_xlabel("tilt angle γ [deg]")
+    ax.set_ylabel("volume [N³] (0 not shown)")
+    ax.set_title("Attainable force set volume")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    picks = list(section_tilts) if section_tilts is not None else [t for t in result.tilts if t > 0][::3]
+    picks = [t for t in picks if t in result.tilts]
+    cmap = [f"C{i}" for i in range(10)]
+    for ax, scheme in zip(axes[1:], result.schemes, strict=True):
+        reports = result.by_scheme(scheme)
+        for j, t in enumerate(picks):
+            r = reports[result.tilts.index(t)]
+            if r.airframe is None:
+                continue
+            section = WrenchSet.from_airframe(r.airframe).hover_lateral_section()
+            if section.dimension == 2:
+                v = _polygon_order(section.vertices)
+                ax.fill(v[:, 0], v[:, 1], alpha=0.25, color=cmap[j % 10])
+                ax.plot(np.append(v[:, 0], v[0, 0]), np.append(v[:, 1], v[0, 1]), color=cmap[j % 10],
+                        label=f"γ = {t:g}°")
+            else:
+                ax.plot(section.vertices[:, 0], section.vertices[:, 1], "o-", color=cmap[j % 10],
+                        label=f"γ = {t:g}° (degenerate)")
+        ax.set_xlabel("F_x [N]")
+        ax.set_ylabel("F_y [N]")
+        ax.set_title(f"{_scheme_label(result, scheme)}: lateral force at hover\n(zero moment, F_z = m g)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Zero-moment force polytope")
+    return _save(fig, path)
+
+
+def _polygon_order(v: np.ndarray) -> np.ndarray:
+    c = v.mean(axis=0)
+    return v[np.argsort(np.arctan2(v[:, 1] - c[1], v[:, 0] - c[0]))]
+
+
+def _draw_set(ax: object, ell: Ellipsoid, points: np.ndarray, color_set: str, color_ell: str) -> None:
+    """Ellipsoid surface plus the convex hull of ``points`` (translucent faces, or a segment if flat)."""
+    X, Y, Z = ell.surface(28)
+    ax.plot_surface(X, Y, Z, color=color_ell, alpha=0.5, linewidth=0, shade=False)
+    try:
+        hull = ConvexHull(points)
+        faces = [points[s] for s in hull.simplices]
+        ax.add_collection3d(Poly3DCollection(faces, facecolor=color_set, edgecolor=color_set, alpha=0.12,
+                                             linewidths=0.3))
+    except (QhullError, ValueError):
+        lo_i, hi_i = np.argmin(points[:, 2]), np.argmax(points[:, 2])
+        ax.plot(*points[[lo_i, hi_i]].T, color=color_set, lw=2)
+
+
+def _draw_hull(ax: object, points: np.ndarray, color: str, alpha: float) -> None:
+    """Faces of the convex hull of ``points`` (3-D), or its outline when it is flat."""
+    try:
+        hull = ConvexHull(points)
+        ax.add_collection3d(Poly3DCollection([points[s] for s in hull.simplices], facecolor=color, edgecolor=color,
+                                             alpha=alpha, linewidths=0.5))
+    except (QhullError, ValueError):
+        if len(points) >= 2:
+            ax.plot(*points[[int(np.argmin(points[:, 2])), int(np.argmax(points[:, 2]))]].T, color=color, lw=2.5)
+
+
+def _zonotope_points(G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    n = G.shape[1]
+    bits = ((np.arange(2**n)[:, None] >> np.arange(n)[None, :]) & 1).astype(bool)
+    return np.where(bits, hi[None, :], lo[None, :]) @ G.T
+
+
+def plot_force_ellipsoids(airframes: Sequence[Airframe], path: str | Path | None = None,
+                          title: str = "Force ellipsoids") -> Figure:
+    """Fig. 7 analogue: one 3-D panel per airframe (e.g. the Table 1 angles), ellipsoid (blue) inside the
+    exact force zonotope (orange), and the zero-moment force polytope (dark red). Common axis limits across
+    panels, so that the growth of the lateral force with the tilt is visible; the Fx/Fy axes are not at the
+    scale of Fz."""
+    afs = list(airframes)
+    ncol = min(5, max(1, len(afs)))
+    nrow = int(np.ceil(len(afs) / ncol))
+    fig = Figure(figsize=(3.3 * ncol, 3.4 * nrow + 0.6), layout="constrained")
+    sets = []
+    for af in afs:
+        lo, hi = af.rotor_limits()
+        G = af.movement_matrix()[:3]
+        sets.append((force_ellipsoid(af), _zonotope_points(G, lo, hi)))
+    lat = max(float(np.max(np.abs(p[:, :2]))) for _, p in sets) or 1.0
+    zmax = max(float(np.max(p[:, 2])) for _, p in sets)
+    for k, (af, (ell, pts)) in enumerate(zip(afs, sets, strict=True)):
+        ax = fig.add_subplot(nrow, ncol, k + 1, projection="3d")
+        _draw_set(ax, ell, pts, "tab:orange", "tab:blue")
+        zero_moment = WrenchSet.from_airframe(af).zero_moment_force_polytope()
+        _draw_hull(ax, zero_moment.vertices, "darkred", 0.2)
+        ax.set_xlim(-lat, lat)
+        ax.set_ylim(-lat, lat)
+        ax.set_zlim(0, zmax)
+        ax.set_xlabel("F_x [N]", fontsize=7)
+        ax.set_ylabel("F_y [N]", fontsize=7)
+        ax.set_zlabel("F_z [N]", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.set_box_aspect(None, zoom=0.82)
+        ax.set_title(f"γ = {af.tilt_deg:g}°  ({_short_name(af)})", fontsize=9)
+    fig.suptitle(f"{title}: ellipsoid (blue) inside the exact force zonotope (orange)\n"
+                 "dark red: the forces attainable at zero moment")
+    return _save(fig, path)
+
+
+def plot_torque_ellipsoids(airframes: Sequence[Airframe], path: str | Path | None = None,
+                           title: str = "Torque ellipsoids") -> Figure:
+    """Fig. 8 analogue: torque ellipsoid (green) inside the exact torque zonotope (purple), equal axes."""
+    afs = list(airframes)
+    ncol = min(4, max(1, len(afs)))
+    nrow = int(np.ceil(len(afs) / ncol))
+    fig = Figure(figsize=(3.6 * ncol, 3.7 * nrow + 0.6), layout="constrained")
+    sets = []
+    for af in afs:
+        lo, hi = af.rotor_limits()
+        sets.append((torque_ellipsoid(af), _zonotope_points(af.movement_matrix()[3:], lo, hi)))
+    lim = max(float(np.max(np.abs(p))) for _, p in sets) or 1.0
+    for k, (af, (ell, pts)) in enumerate(zip(afs, sets, strict=True)):
+        ax = fig.add_subplot(nrow, ncol, k + 1, projection="3d")
+        _draw_set(ax, ell, pts, "tab:purple", "tab:green")
+        for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
+            setter(-lim, lim)
+        ax.set_xlabel("τ_x [N m]", fontsize=7)
+        ax.set_ylabel("τ_y [N m]", fontsize=7)
+        ax.set_zlabel("τ_z [N m]", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.set_box_aspect(None, zoom=0.82)
+        ax.set_title(f"γ = {af.tilt_deg:g}°  ({_short_name(af)})", fontsize=9)
+    fig.suptitle(f"{title}:\nellipsoid (green) inside the exact torque zonotope (purple)")
+    return _save(fig, path)
+
+
+def _short_name(af: Airframe) -> str:
+    lay = af.layout
+    if lay is None:
+        return af.name
+    return f"{lay.scheme}{'-' + lay.configuration if lay.scheme == 'radial' else ''}"
+
+
+def save_sweep_figures(result: SweepResult, out_dir: str | Path) -> dict[str, Path]:
+    """Write every figure of the module docstring into ``out_dir``; returns {figure name: path}.
+
+    With a single tilt angle only the ellipsoid figures are drawn."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+
+    def keep(name: str, fig_fn: object, *args: object) -> None:
+        p = out / f"{name}.png"
+        fig_fn(*args, p)  # type: ignore[operator]
+        paths[name] = p
+
+    if len(result.tilts) >= 2:  # curves against the tilt need at least two angles
+        keep("force_maps", plot_force_maps, result)
+        keep("torque_maps", plot_torque_maps, result)
+        keep("lateral_authority", plot_lateral_authority, result)
+        keep("zero_moment_polytope", plot_zero_moment_polytope, result)
+    for scheme in result.schemes:
+        afs = [r.airframe for r in result.by_scheme(scheme) if r.airframe is not None]
+        if afs:
+            keep(f"force_ellipsoids_{scheme}", plot_force_ellipsoids, afs)
+    picks = []
+    for scheme in result.schemes:
+        reports = result.by_scheme(scheme)
+        chosen = {reports[0].tilt_deg, reports[-1].tilt_deg}
+        picks += [r.airframe for r in reports if r.tilt_deg in chosen and r.airframe is not None]
+    if picks:
+        keep("torque_ellipsoids", plot_torque_ellipsoids, picks)
+    return paths

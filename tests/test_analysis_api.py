@@ -1,0 +1,43 @@
+"""The analysis package's API itself: every public name documented, the package exports what the issue names,
+imports point one way (analysis -> mrctrl, never the other way)."""
+
+import ast
+import importlib
+import inspect
+from pathlib import Path
+
+import analysis
+
+MODULES = ["analysis", "analysis.cli", "analysis.controllability", "analysis.coupling", "analysis.ellipsoids",
+           "analysis.gramian", "analysis.linearize", "analysis.paper", "analysis.plots", "analysis.polytope",
+           "analysis.report", "analysis.sweep", "analysis.trim", "analysis.wrench_set"]
+
+
+def test_public_api_is_documented():
+    missing = []
+    for name in MODULES:
+        mod = importlib.import_module(name)
+        assert mod.__doc__, name
+        for attr, obj in vars(mod).items():
+            if attr.startswith("_") or getattr(obj, "__module__", None) != name:
+                continue
+            if (inspect.isfunction(obj) or inspect.isclass(obj)) and not inspect.getdoc(obj):
+                missing.append(f"{name}.{attr}")
+    assert not missing, f"undocumented public names: {missing}"
+
+
+def test_package_exports_the_issue_names():
+    for name in ("controllability", "ControllabilityReport", "linearize", "hover_trim", "trim", "sweep",
+                 "SweepResult", "WrenchSet", "force_ellipsoid", "torque_ellipsoid", "write_report"):
+        assert hasattr(analysis, name), name
+        assert name in analysis.__all__, name
+    assert inspect.ismodule(analysis.trim) and analysis.trim.hover_trim is analysis.hover_trim
+
+
+def test_analysis_does_not_import_controllers():
+    root = Path(analysis.__file__).parent
+    for path in root.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+                assert not any(n.split(".")[0] == "controllers" for n in names), path.name
