@@ -1,0 +1,445 @@
+"""QP backends of :class:`~controllers.allocation.qp.QPAllocator`.
+
+``"fast"`` (default)
+    The per-call fast path: the whole allocation -- scaling, the QP(s), clipping, the achieved wrench and
+    an optimality certificate -- is one CasADi ``Function`` around ``qpsol(..., "daqp")``, built once per
+    allocator and called through ``Function.buffer()`` on preallocated numpy arrays: no matrix is built or
+    allocated per call. With ``compiled=True`` the code around the QP is compiled to C once (cached by
+    :mod:`mrctrl.codegen`), about 0.8 us less per call. DAQP is a dual active-set method, exact up to its
+    tolerances; ``primal_tol`` is tightened from its default 1e-6 to 1e-12, because at 1e-6 it returned
+    points up to 2e-7 of omega_max^2 outside the bounds, which clipping turned into errors of 3e-7 of the
+    hover command on the bench set. Warm starts: CasADi's daqp interface cold-starts every call (it ignores
+    ``x0``/``lam_x0``); a cold 6-variable solve costs about 1 us in C, and the warm-started ``daqp.Model``
+    in ``bench/bench_allocation.py`` was no faster because of its Python update. Iterations: not reported
+    by CasADi's daqp interface (-1).
+``"daqp"``, ``"osqp"``, ``"quadprog"``, ... (any name in ``qpsolvers.available_solvers``)
+    The same problem through ``qpsolvers.solve_problem``, levels one after the other, with the settings of
+    :data:`EXACT_OPTIONS` unless ``backend_options`` overrides them. OSQP at its default tolerances was off
+    on 68 % of the bench calls (and left the bounds); with 1e-10 and polishing it is exact, ~100x slower.
+
+Every answer is checked, not trusted: the command is clipped to the limits, and accepted only if the
+solver's raw bound (or priority-level) violation is below ``feasibility_tolerance`` and its optimality
+residual below ``kkt_tolerance`` -- the natural residual of the (first) box QP at the clipped point,
+multiplier-free and exact; for the later levels of a sequence the KKT residual with DAQP's multipliers on
+``"fast"``, and the solver's success flag on qpsolvers backends. CasADi's ``qrqp`` was seen returning
+points outside the bounds while reporting success: that is why.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import io
+import os
+import sys
+import warnings
+from collections.abc import Callable, Iterator
+from typing import Any, NamedTuple, Protocol
+
+import casadi as ca
+import numpy as np
+import qpsolvers
+
+from mrctrl.codegen import compile_function
+from mrctrl.errors import InputError
+
+from .problem import AllocationProblem
+
+FAST_BACKEND: str = "fast"
+
+EXACT_OPTIONS: dict[str, dict[str, Any]] = {
+    "daqp": {"primal_tol": 1e-12},
+    "osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "polish_refine_iter": 10, "max_iter": 200000},
+    "quadprog": {},
+    "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
+    "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    "cvxopt": {"abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10},
+}
+"""Solver settings used by default for the qpsolvers backends, chosen for answers exact to ~1e-9."""
+
+FAST_DAQP_OPTIONS: dict[str, Any] = {"primal_tol": 1e-12}
+
+PROXIMAL_OPTIONS: dict[str, Any] = {"eps_prox": 1e-6, "eta_prox": 1e-12}
+"""DAQP settings on the semidefinite levels (its proximal-point iteration). eps_prox = 1e-4 converged too
+slowly along weakly determined directions (a 5-degree radially tilted octorotor has sigma_min(A)^2 = 2.4e-7
+and was left 5e-5 of its weight off an attainable request); 1e-8 made DAQP declare feasible levels
+infeasible; 1e-6 passed every test."""
+
+QPSOLVERS_DAQP_PROXIMAL_OPTIONS: dict[str, Any] = {"eps_prox": 1e-5, "eta_prox": 1e-12}
+"""The same for the ``"daqp"`` backend (DAQP 0.11 through qpsolvers, a newer DAQP than CasADi's): at 1e-6 it
+reported a feasible degenerate level (every rotor at its maximum) infeasible; 1e-5 and 1e-4 passed."""
+
+NEEDS_DEFINITE_HESSIAN: dict[str, float] = {"quadprog": 1e-10}
+"""qpsolvers solvers that refuse a semidefinite Hessian, and the multiple of the identity added for them on
+the priority levels (scaled units)."""
+
+C_STDOUT_SILENCED: frozenset[str] = frozenset({"osqp"})
+"""Solvers whose C code prints to stdout even when not verbose (OSQP 1.x prints "Polishing not needed"
+on every interior solution, osqp/osqp#785, through Python's sys.stdout); their calls run with sys.stdout and
+file descriptor 1 discarded so that, e.g., ``mrctrl allocate --json`` output stays valid JSON."""
+
+
+def _flush_c_stdout() -> None:
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # no C runtime reachable: nothing buffered we could flush
+        pass
+
+
+@contextlib.contextmanager
+def _c_stdout_silenced() -> Iterator[None]:
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no usable fd 1 (embedded interpreters): nothing to silence
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        with contextlib.redirect_stdout(io.StringIO()):  # and text routed through Python's sys.stdout
+            yield
+    finally:
+        _flush_c_stdout()  # C stdio buffers the text: flush it into /dev/null before fd 1 comes back
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+class BackendSolution(NamedTuple):
+    """What a backend hands back to the allocator (internal).
+
+    u (n,) [rad^2/s^2] clipped to the bounds; achieved (6,) [N, N m]; certificate: the optimality residual
+    (NaN when unusable); violation: the largest bound/equality violation of the solver's raw answer (scaled);
+    error: max weighted |A x - w_s| (scaled); iterations (-1 unknown); found: the solver's own success
+    flag; message."""
+
+    u: np.ndarray
+    achieved: np.ndarray
+    certificate: float
+    violation: float
+    error: float
+    iterations: int
+    found: bool
+    message: str
+
+
+class Backend(Protocol):
+    """A QP backend bound to one :class:`AllocationProblem`."""
+
+    name: str
+
+    def solve(self, wrench: np.ndarray, previous: np.ndarray | None) -> BackendSolution:
+        """Allocate ``wrench`` (6,) [N, N m]; ``previous`` (n,) [rad^2/s^2] centres the slew limits."""
+        ...
+
+
+def available_backends() -> tuple[str, ...]:
+    """``"fast"`` (if CasADi has the daqp plugin) followed by the installed qpsolvers solvers."""
+    fast = (FAST_BACKEND,) if ca.has_conic("daqp") else ()
+    return fast + tuple(qpsolvers.available_solvers)
+
+
+def unknown_backend_message(name: Any) -> str:
+    """The error text for an unknown backend: what is installed and how to install more."""
+    return (f"unknown QP backend {name!r}; installed: {', '.join(available_backends())}. Other qpsolvers "
+            f"solvers install with `pip install qpsolvers[{name if isinstance(name, str) else 'NAME'}]` "
+            f"(see https://github.com/qpsolvers/qpsolvers#solvers), e.g. `pip install qpsolvers[proxqp]`")
+
+
+def make_backend(name: str, problem: AllocationProblem, options: dict[str, Any] | None = None,
+                 compiled: bool = False) -> Backend:
+    """The backend called ``name`` for ``problem``; an unknown name raises InputError listing what is installed.
+    ``compiled``: compile the fast path's glue code to C (``"fast"`` only)."""
+    if not isinstance(name, str):
+        raise InputError(unknown_backend_message(name))
+    if options is not None and not isinstance(options, dict):
+        raise InputError(f"backend_options must be a dict of solver settings, got {options!r}")
+    if name == FAST_BACKEND:
+        if not ca.has_conic("daqp"):
+            raise InputError("backend 'fast' needs CasADi's daqp plugin (casadi >= 3.6 wheels include it); "
+                             + unknown_backend_message(name))
+        return CasadiDaqpBackend(problem, options, compiled)
+    if name not in qpsolvers.available_solvers:
+        raise InputError(unknown_backend_message(name))
+    return QpsolversBackend(problem, name, options)
+
+
+# ====================================================================== the fast path
+class CasadiDaqpBackend:
+    """The fast path (see the module docstring). Keeps every Function it buffers alive: a
+    ``FunctionBuffer`` does not hold a reference to its Function, and calling it after the Function is
+    garbage-collected crashes the process."""
+
+    name = FAST_BACKEND
+
+    def __init__(self, problem: AllocationProblem, options: dict[str, Any] | None = None,
+                 compiled: bool = False) -> None:
+        self.problem = problem
+        self.compiled = bool(compiled)
+        self._daqp_options = {**FAST_DAQP_OPTIONS, **(options or {})}
+        n = problem.n
+        # The buffers read/write these arrays in place: never rebind them.
+        self.wrench_in = np.zeros(6)
+        self.previous_in = np.zeros(n)
+        self.out = np.zeros(n + 15)
+        self._functions: dict[bool, ca.Function] = {}
+        self.triggers: dict[bool, Callable[[], None]] = {}
+        self._buffers: dict[bool, Any] = {}
+        self._batch: tuple[Any, ...] | None = None
+        for slew in (False, True) if problem.slew_x is not None else (False,):
+            f = self.build_function(slew)
+            buf, trigger = f.buffer()
+            buf.set_arg(0, memoryview(self.wrench_in))
+            if slew:
+                buf.set_arg(1, memoryview(self.previous_in))
+            buf.set_res(0, memoryview(self.out))
+            self._functions[slew], self._buffers[slew], self.triggers[slew] = f, buf, trigger
+
+    @property
+    def function(self) -> ca.Function:
+        """The Function of the call without slew limits: (wrench [N, N m]) -> out = [u (n), achieved (6),
+        certificate, violation, error, wrench (6)] (the layout of :class:`BackendSolution`, then the request)."""
+        return self._functions[False]
+
+    def _single_level_function(self, slew: bool) -> ca.Function:
+        """One QP: SX glue before and after the conic (compiled to C when ``compiled``), so that the MX
+        graph around DAQP has three nodes; the glue is ~0.8 us of CasADi VM otherwise."""
+        p, n, level = self.problem, self.problem.n, self.problem.levels[0]
+        suffix = "_slew" if slew else ""
+        w = ca.SX.sym("wrench", 6)
+        prev = ca.SX.sym("previous", n)
+        args = [w, prev] if slew else [w]
+        w_s = w / ca.DM(p.wrench_scale)
+        lbx, ubx = ca.DM(p.x_min), ca.DM(p.x_max)
+        if slew:
+            prev_x = ca.fmin(ca.fmax(prev / p.u_scale, lbx), ubx)
+            lbx, ubx = ca.fmax(lbx, prev_x - ca.DM(p.slew_x)), ca.fmin(ubx, prev_x + ca.DM(p.slew_x))
+        g = ca.mtimes(ca.DM(level.G), w_s) + ca.DM(level.g0)
+        pre = ca.Function(f"allocation_pre{suffix}", args, [g, lbx, ubx])
+        x = ca.SX.sym("x", n)
+        xc = ca.fmin(ca.fmax(x, lbx), ubx)
+        gradc = ca.mtimes(ca.DM(level.H), xc) + g
+        # the natural residual at the clipped point: an exact KKT test of a box QP, no multipliers
+        certificate = ca.mmax(ca.fabs(xc - ca.fmin(ca.fmax(xc - gradc, lbx), ubx))) / (1 + ca.mmax(ca.fabs(g)))
+        violation = ca.mmax(ca.vertcat(lbx - x, x - ubx))
+        u = ca.fmin(ca.fmax(xc * p.u_scale, ca.DM(p.u_min)), ca.DM(p.u_max))
+        rows = list(p.weighted_rows)
+        error = ca.mmax(ca.fabs(ca.mtimes(ca.DM(p.A[rows]), xc) - w_s[rows]))
+        # the request is echoed so that the allocator's result owns a copy without one more numpy call
+        post = ca.Function(f"allocation_post{suffix}", [x, *args],
+                           [ca.vertcat(u, ca.mtimes(ca.DM(p.E), u), certificate, violation, error, w)])
+        if self.compiled:
+            pre, post = compile_function(pre), compile_function(post)
+        solver = ca.conic("allocation_qp", "daqp", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity(0, n)},
+                          {"error_on_fail": False, "daqp": self._daqp_options})
+        mx_args = [ca.MX.sym("wrench", 6)] + ([ca.MX.sym("previous", n)] if slew else [])
+        g_mx, lbx_mx, ubx_mx = pre(*mx_args)
+        x_mx = solver(h=ca.DM(level.H), g=g_mx, lbx=lbx_mx, ubx=ubx_mx)["x"]
+        return ca.Function("allocation" + suffix, mx_args, [post(x_mx, *mx_args)],
+                           ["wrench", "previous"][: len(mx_args)], ["out"])
+
+    def build_function(self, slew: bool) -> ca.Function:
+        """The allocation as one CasADi Function: (wrench[, previous]) -> out (see :attr:`function`)."""
+        p = self.problem
+        n = p.n
+        if len(p.levels) == 1:
+            return self._single_level_function(slew)
+        w = ca.MX.sym("wrench", 6)
+        inputs = [w]
+        w_s = w / ca.DM(p.wrench_scale)
+        if slew:
+            prev = ca.MX.sym("previous", n)
+            inputs.append(prev)
+            prev_x = ca.fmin(ca.fmax(prev / p.u_scale, ca.DM(p.x_min)), ca.DM(p.x_max))
+            lbx = ca.fmax(ca.DM(p.x_min), prev_x - ca.DM(p.slew_x))
+            ubx = ca.fmin(ca.DM(p.x_max), prev_x + ca.DM(p.slew_x))
+        else:
+            lbx, ubx = ca.DM(p.x_min), ca.DM(p.x_max)
+        certificates, violations = [], []
+        x = ca.DM(p.x_pref)
+        for k, level in enumerate(p.levels):
+            if level.skip:
+                continue
+            g = ca.mtimes(ca.DM(level.G), w_s) + ca.DM(level.g0)
+            gscale = 1 + ca.mmax(ca.fabs(g))
+            daqp_options = {**self._daqp_options, **(PROXIMAL_OPTIONS if level.proximal else {})}
+            if level.N is None:  # the box QP in x
+                solver = ca.conic(f"allocation_level{k}", "daqp",
+                                  {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity(0, n)},
+                                  {"error_on_fail": False, "daqp": daqp_options})
+                sol = solver(h=ca.DM(level.H), g=g, lbx=lbx, ubx=ubx)
+                x = sol["x"]
+                violations.append(ca.mmax(ca.vertcat(lbx - x, x - ubx)))
+                # the natural residual at the clipped point: an exact KKT test of a box QP, no multipliers
+                xc = ca.fmin(ca.fmax(x, lbx), ubx)
+                gradc = ca.mtimes(ca.DM(level.H), xc) + g
+                certificates.append(ca.mmax(ca.fabs(xc - ca.fmin(ca.fmax(xc - gradc, lbx), ubx))) / gscale)
+                continue
+            # a later priority level, in the remaining freedom z: x = x_prev + N z
+            N, rows = level.N, list(level.bounded)
+            r = N.shape[1]
+            Nb = ca.DM(N[rows])
+            solver = ca.conic(f"allocation_level{k}", "daqp",
+                              {"h": ca.Sparsity.dense(r, r), "a": ca.Sparsity.dense(len(rows), r)},
+                              {"error_on_fail": False, "daqp": daqp_options})
+            gz = ca.mtimes(ca.DM(N.T), ca.mtimes(ca.DM(level.H), x) + g)
+            # z = 0 (keep x_prev) must stay feasible although x_prev may sit 1e-13 outside a bound
+            lba, uba = ca.fmin(lbx[rows] - x[rows], 0), ca.fmax(ubx[rows] - x[rows], 0)
+            sol = solver(h=ca.DM(level.Hz), g=gz, a=Nb, lba=lba, uba=uba, lbx=-ca.inf, ubx=ca.inf)
+            z, lam_a = sol["x"], sol["lam_a"]
+            x = x + ca.mtimes(ca.DM(N), z)
+            nz = ca.mtimes(Nb, z)
+            violations.append(ca.mmax(ca.vertcat(lba - nz, nz - uba)))
+            # KKT with DAQP's multipliers (CasADi convention: lam > 0 at an upper bound, < 0 at a lower one)
+            stat = ca.mtimes(ca.DM(level.Hz), z) + gz + ca.mtimes(Nb.T, lam_a)
+            comp = ca.fmax(lam_a, 0) * (uba - nz) + ca.fmax(-lam_a, 0) * (nz - lba)
+            certificates.append(ca.fmax(ca.mmax(ca.fabs(stat)), ca.mmax(ca.fabs(comp))) / gscale)
+        xc = ca.fmin(ca.fmax(x, lbx), ubx)
+        u = ca.fmin(ca.fmax(xc * p.u_scale, ca.DM(p.u_min)), ca.DM(p.u_max))
+        achieved = ca.mtimes(ca.DM(p.E), u)
+        rows = list(p.weighted_rows)
+        error = ca.mmax(ca.fabs(ca.mtimes(ca.DM(p.A[rows]), xc) - w_s[rows]))
+        # the request is echoed so that the allocator's result owns a copy without one more numpy call
+        out = ca.vertcat(u, achieved, ca.mmax(ca.vertcat(*certificates)), ca.mmax(ca.vertcat(*violations)), error,
+                         w)
+        return ca.Function("allocation" + ("_slew" if slew else ""), inputs, [out],
+                           ["wrench", "previous"][: len(inputs)], ["out"])
+
+    def solve(self, wrench: np.ndarray, previous: np.ndarray | None) -> BackendSolution:
+        """One buffered call (the allocator inlines the same steps on its hot path)."""
+        slew = previous is not None and self.problem.slew_x is not None
+        self.wrench_in[:] = wrench
+        if slew:
+            self.previous_in[:] = previous
+        self.triggers[slew]()
+        out = self.out
+        n = self.problem.n
+        return BackendSolution(out[:n].copy(), out[n:n + 6].copy(), float(out[n + 6]), float(out[n + 7]),
+                               float(out[n + 8]), -1, True, "")
+
+    BATCH_CHUNK = 512
+    """Wrenches per call of the mapped Function in :meth:`solve_many`."""
+
+    def solve_many(self, wrenches: np.ndarray) -> np.ndarray:
+        """(N, 6) wrenches -> (N, n + 15) rows of ``out`` (no slew limits): chunks through
+        ``Function.map`` (one buffered call per chunk), the remainder one call per row."""
+        width = self.out.size
+        result = np.empty((wrenches.shape[0], width))
+        chunk = self.BATCH_CHUNK
+        full = (wrenches.shape[0] // chunk) * chunk
+        if full:
+            if self._batch is None:
+                mapped = self._functions[False].map(chunk, "serial")
+                w_in, out = np.zeros((chunk, 6)), np.zeros((chunk, width))  # column-major (6, chunk) == C (chunk, 6)
+                buf, trigger = mapped.buffer()
+                buf.set_arg(0, memoryview(w_in.reshape(-1)))
+                buf.set_res(0, memoryview(out.reshape(-1)))
+                self._batch = (mapped, buf, trigger, w_in, out)  # the Function must outlive its buffer
+            _, _, trigger, w_in, out = self._batch
+            for start in range(0, full, chunk):
+                w_in[:] = wrenches[start:start + chunk]
+                trigger()
+                result[start:start + chunk] = out
+        trigger, w_one, out_one = self.triggers[False], self.wrench_in, self.out
+        for i in range(full, wrenches.shape[0]):
+            w_one[:] = wrenches[i]
+            trigger()
+            result[i] = out_one
+        return result
+
+
+# ====================================================================== qpsolvers backends
+class QpsolversBackend:
+    """Any solver of ``qpsolvers.available_solvers``; priority levels solved one after the other."""
+
+    def __init__(self, problem: AllocationProblem, solver: str, options: dict[str, Any] | None = None) -> None:
+        self.problem = problem
+        self.name = solver
+        self.options = {**EXACT_OPTIONS.get(solver, {}), **(options or {})}
+
+    def _call(self, problem: qpsolvers.Problem, proximal: bool = False) -> tuple[np.ndarray | None, int, str]:
+        quiet = _c_stdout_silenced() if self.name in C_STDOUT_SILENCED else contextlib.nullcontext()
+        options = dict(self.options)
+        if proximal and self.name == "daqp":
+            options = {**QPSOLVERS_DAQP_PROXIMAL_OPTIONS, **options}
+        if proximal and self.name in NEEDS_DEFINITE_HESSIAN:
+            problem.P = problem.P + NEEDS_DEFINITE_HESSIAN[self.name] * np.eye(problem.P.shape[0])
+        try:
+            with warnings.catch_warnings(), quiet:
+                warnings.simplefilter("ignore")
+                sol = qpsolvers.solve_problem(problem, solver=self.name, **options)
+        except Exception as exc:  # any solver failure becomes a status, never a crash
+            return None, -1, f"{self.name} raised {type(exc).__name__}: {exc}"
+        if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
+            return None, _iterations(sol), f"{self.name} reported no solution"
+        return np.asarray(sol.x, dtype=float), _iterations(sol), ""
+
+    def solve_box_qp(self, H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray, proximal: bool = False
+                     ) -> tuple[np.ndarray | None, int, str]:
+        """min 0.5 x'Hx + g'x s.t. lb <= x <= ub -> (x or None, iterations, message).
+
+        Variables with lb == ub (failed rotors) are eliminated first: some solvers treat a zero-width box
+        badly."""
+        x = np.array(lb, dtype=float)
+        free = ub - lb > 1e-15
+        if not free.any():
+            return x, 0, ""
+        F, X = np.flatnonzero(free), np.flatnonzero(~free)
+        q = g[F] + H[np.ix_(F, X)] @ x[X]
+        xf, iterations, message = self._call(qpsolvers.Problem(P=np.array(H[np.ix_(F, F)]), q=q, lb=lb[F], ub=ub[F]),
+                                             proximal)
+        if xf is None:
+            return None, iterations, message
+        x[F] = xf
+        return x, iterations, message
+
+    def solve(self, wrench: np.ndarray, previous: np.ndarray | None) -> BackendSolution:
+        """Every level through qpsolvers, then the clipped command and its checks."""
+        p = self.problem
+        w_s = p.scale_wrench(wrench)
+        lb, ub = p.bounds(previous)
+        total_iterations, violation, certificate = 0, 0.0, 0.0
+        x = p.x_pref
+        for level in p.levels:
+            if level.skip:
+                continue
+            g = level.G @ w_s + level.g0
+            if level.N is None:
+                x_level, iterations, message = self.solve_box_qp(level.H, g, lb, ub, level.proximal)
+                if x_level is not None:
+                    certificate = p.natural_residual(np.clip(x_level, lb, ub), w_s, lb, ub, level)
+            else:  # x = x_prev + N z, lb - x_prev <= N z <= ub - x_prev on the bounded rows
+                rows = list(level.bounded)
+                Nb = level.N[rows]
+                G = np.vstack([Nb, -Nb])
+                # z = 0 (keep x_prev) must stay feasible although x_prev may sit 1e-13 outside a bound
+                h = np.maximum(np.concatenate([ub[rows] - x[rows], x[rows] - lb[rows]]), 1e-12)
+                qp = qpsolvers.Problem(P=np.array(level.Hz), q=level.N.T @ (level.H @ x + g), G=G, h=h)
+                z, iterations, message = self._call(qp, level.proximal)
+                x_level = None if z is None else x + level.N @ z
+            total_iterations = -1 if iterations < 0 or total_iterations < 0 else total_iterations + iterations
+            if x_level is None:
+                u = np.clip(p.x_pref * p.u_scale, p.u_min, p.u_max)
+                return BackendSolution(u, p.E @ u, float("nan"), float("nan"), float("nan"), total_iterations,
+                                       False, message or f"{self.name} returned non-finite values")
+            x = x_level
+            violation = max(violation, float(np.max(np.concatenate([lb - x, x - ub]))))
+        xc = np.clip(x, lb, ub)
+        # later levels: not every solver returns multipliers, so only feasibility and the success flag count
+        u = np.clip(xc * p.u_scale, p.u_min, p.u_max)
+        return BackendSolution(u, p.E @ u, certificate, violation, p.attainment_error(xc, w_s), total_iterations,
+                               True, "")
+
+
+def _iterations(sol: Any) -> int:
+    extras = getattr(sol, "extras", None) or {}
+    info = extras.get("info")
+    for value in (getattr(info, "iter", None), extras.get("iterations"), extras.get("iter")):
+        if value is not None:
+            try:
+                return int(np.ravel(value)[0])
+            except (TypeError, ValueError):
+                continue
+    return -1

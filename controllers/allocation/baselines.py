@@ -1,0 +1,152 @@
+"""Baseline allocators, with the same call and result type as :class:`~controllers.allocation.qp.QPAllocator`.
+
+:class:`InverseAllocator`
+    The paper's eq. 17, omega^2 = E_B^-1 u_B. Defined only for a square, invertible E_B: six working rotors
+    with full rank. The flat Hexa X has a 6x6 E_B of rank 4 (no Fx, Fy authority) and is refused with a
+    clear error, as is any airframe with failed rotors (E_B without them is not square).
+:class:`PseudoInverseAllocator`
+    omega^2 = clip(E_B^+ u_B): the minimum-norm solution, then clipped to the rotor limits. Exact while
+    nothing saturates, wrong (and not even best effort) once something does.
+:class:`SequentialDesaturationAllocator`
+    PX4's default multicopter allocation (``ControlAllocationSequentialDesaturation``, MC_AIRMODE = 0):
+    mix forces and roll/pitch torques with the pseudo-inverse; shift along the thrust column (reducing
+    thrust only) to desaturate; then along the roll and pitch columns (trading roll/pitch torque); add yaw,
+    desaturate along the yaw column with the upper limit raised by 15 % of the range (PX4's
+    MINIMUM_YAW_MARGIN), and reduce thrust again; finally clip. In omega^2 units (PX4 works in normalised
+    thrust, which is proportional); columns with |entry| below 1e-9 of their largest entry are skipped.
+
+Every baseline clips its command into the limits (commands are always within limits) and reports OPTIMAL
+when the achieved wrench meets the request within the tolerance, SATURATED otherwise.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mrctrl.airframe import Airframe
+from mrctrl.errors import InputError
+
+from .backends import BackendSolution
+from .base import Allocator
+from .problem import DEFAULT_TOLERANCE, AllocationProblem
+
+MINIMUM_YAW_MARGIN: float = 0.15
+"""PX4's yaw margin: the upper limit is raised by this fraction of the range while desaturating yaw."""
+
+_FX, _FY, _FZ, _TX, _TY, _TZ = range(6)
+
+
+class _LinearAllocator(Allocator):
+    """Common part: problem (scaling, limits, hover fallback) and the scaled pseudo-inverse mix."""
+
+    def __init__(self, airframe: Airframe, backend_name: str, tolerance: float) -> None:
+        problem = AllocationProblem(airframe, tolerance=tolerance)
+        super().__init__(problem, backend_name)
+        working = problem.u_max > problem.u_min
+        A = problem.A * working[None, :]
+        # u = mix @ w in physical units: pinv of the scaled matrix (well conditioned), rescaled
+        self.mix = problem.u_scale * np.linalg.pinv(A, rcond=1e-10) / problem.wrench_scale[None, :]
+        self._rows = list(problem.weighted_rows)
+        self._A_rows = problem.A[self._rows]
+
+    def _finish(self, u: np.ndarray, w: np.ndarray) -> BackendSolution:
+        p = self.problem
+        u = np.clip(u, p.u_min, p.u_max)
+        error = float(np.max(np.abs(self._A_rows @ (u / p.u_scale) - w[self._rows] / p.wrench_scale[self._rows])))
+        return BackendSolution(u, p.E @ u, 0.0, 0.0, error, 0, True, "")
+
+
+class InverseAllocator(_LinearAllocator):
+    """The paper's eq. 17: omega^2 = E_B^-1 u_B, clipped to the rotor limits.
+
+    Raises InputError when E_B (of the working rotors) is not square or is singular, naming its shape and
+    rank. ``tolerance``: attainment tolerance of the status (scaled units, see :mod:`.problem`).
+    """
+
+    def __init__(self, airframe: Airframe, *, tolerance: float = DEFAULT_TOLERANCE) -> None:
+        E = airframe.movement_matrix()
+        if airframe.failed_rotors:
+            raise InputError(
+                f"InverseAllocator (eq. 17) needs a square E_B, but airframe {airframe.name!r} has failed motors "
+                f"{[i + 1 for i in airframe.failed_rotors]}: E_B of its working rotors is "
+                f"6x{airframe.n_rotors - len(airframe.failed_rotors)}; use QPAllocator (or PseudoInverseAllocator)"
+            )
+        if E.shape != (6, 6):
+            raise InputError(
+                f"InverseAllocator (eq. 17) needs a square E_B, but airframe {airframe.name!r} has E_B of shape "
+                f"6x{E.shape[1]} ({E.shape[1]} rotors); use QPAllocator (or PseudoInverseAllocator)"
+            )
+        super().__init__(airframe, "inverse (eq. 17)", tolerance)
+        sv = np.linalg.svd(self.problem.A, compute_uv=False)
+        rank = int(np.sum(sv > sv[0] * 1e-10))
+        if rank < 6:
+            raise InputError(
+                f"InverseAllocator (eq. 17) needs an invertible E_B, but airframe {airframe.name!r} has a 6x6 E_B "
+                f"of rank {rank} (singular values "
+                f"{', '.join(f'{v:.3g}' for v in np.linalg.svd(E, compute_uv=False))}"
+                f"{'; a flat layout has no Fx, Fy authority' if rank == 4 else ''}); "
+                f"use QPAllocator (or PseudoInverseAllocator)"
+            )
+        self.inverse = np.linalg.inv(E)
+
+    def _solve(self, wrench: np.ndarray, previous: np.ndarray | None) -> BackendSolution:
+        return self._finish(self.inverse @ wrench, wrench)
+
+
+class PseudoInverseAllocator(_LinearAllocator):
+    """omega^2 = clip(E_B^+ u_B) (failed rotors' columns removed, so they stay at zero)."""
+
+    def __init__(self, airframe: Airframe, *, tolerance: float = DEFAULT_TOLERANCE) -> None:
+        super().__init__(airframe, "pinv+clip", tolerance)
+
+    def _solve(self, wrench: np.ndarray, previous: np.ndarray | None) -> BackendSolution:
+        return self._finish(self.mix @ wrench, wrench)
+
+
+class SequentialDesaturationAllocator(_LinearAllocator):
+    """PX4-style sequential desaturation (MC_AIRMODE = 0); see the module docstring."""
+
+    def __init__(self, airframe: Airframe, *, tolerance: float = DEFAULT_TOLERANCE) -> None:
+        super().__init__(airframe, "px4-sequential-desaturation", tolerance)
+
+    def _gain(self, v: np.ndarray, u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+        """PX4 computeDesaturationGain: the shift k along v that removes as much saturation as possible."""
+        k_min = k_max = 0.0
+        usable = np.abs(v) > 1e-9 * max(float(np.max(np.abs(v))), 1e-300)
+        for i in np.flatnonzero(usable):
+            for bound in ((lo[i],) if u[i] < lo[i] else ()) + ((hi[i],) if u[i] > hi[i] else ()):
+                k = (bound - u[i]) / v[i]
+                k_min, k_max = min(k_min, k), max(k_max, k)
+        return k_min + k_max
+
+    def _desaturate(self, u: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                    gain_range: tuple[float, float] = (-np.inf, np.inf)) -> np.ndarray:
+        """PX4 desaturateActuators: one full and one half correction step along v, gain clipped to a range."""
+        gain = self._gain(v, u, lo, hi)
+        gain += 0.5 * self._gain(v, u + gain * v, lo, hi)
+        return u + float(np.clip(gain, *gain_range)) * v
+
+    def _solve(self, wrench: np.ndarray, previous: np.ndarray | None) -> BackendSolution:
+        p, M = self.problem, self.mix
+        lo, hi = p.u_min, p.u_max
+        only_reduce_thrust = (-np.inf, 0.0)  # Z is up here: a negative gain along the Fz column lowers thrust
+        no_yaw = wrench.copy()
+        no_yaw[_TZ] = 0.0
+        u = M @ no_yaw
+        u = self._desaturate(u, M[:, _FZ], lo, hi, only_reduce_thrust)
+        u = self._desaturate(u, M[:, _TX], lo, hi)
+        u = self._desaturate(u, M[:, _TY], lo, hi)
+        u = u + M[:, _TZ] * wrench[_TZ]
+        u = self._desaturate(u, M[:, _TZ], lo, hi + (hi - lo) * MINIMUM_YAW_MARGIN)
+        u = self._desaturate(u, M[:, _FZ], lo, hi, only_reduce_thrust)
+        return self._finish(u, wrench)
+
+
+def baseline(name: str, airframe: Airframe, **kw: Any) -> Allocator:
+    """A baseline by name: ``"inverse"``, ``"pinv"``, ``"px4"``."""
+    table = {"inverse": InverseAllocator, "pinv": PseudoInverseAllocator, "px4": SequentialDesaturationAllocator}
+    if name not in table:
+        raise InputError(f"unknown baseline {name!r}; known: {', '.join(table)}")
+    return table[name](airframe, **kw)

@@ -1,0 +1,121 @@
+"""``mrctrl allocate``: allocate one body wrench and print the rotor speeds.
+
+    mrctrl allocate --wrench=Fx,Fy,Fz,tx,ty,tz [--airframe NAME|FILE.toml] [--tilt DEG]
+                    [--scheme radial|tangential] [--configuration inward|outward] [--failed 3[,4]]
+                    [--method qp|inverse|pinv|px4] [--backend NAME] [--priorities] [--json]
+
+The wrench is in the body frame B [N, N m] (X forward, Y left, Z up); write ``--wrench=...`` when Fx is
+negative (argparse would read ``-1,...`` as an option). ``--failed`` takes 1-based motor numbers (PX4
+numbering). ``--json`` prints one JSON object with omega_squared, omega, rpm, achieved_wrench, wrench_error,
+saturated, status, backend, solve_time, ... Exit code 0, or 1 when the allocation ended in SOLVER_ERROR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+
+from mrctrl.conventions import WRENCH_LABELS, WRENCH_UNITS
+from mrctrl.errors import InputError
+
+from .results import AllocationStatus
+
+METHODS: tuple[str, ...] = ("qp", "inverse", "pinv", "px4")
+
+
+def parse_wrench(text: str) -> np.ndarray:
+    """"Fx,Fy,Fz,tx,ty,tz" -> (6,) array [N, N m]; InputError naming the text otherwise."""
+    parts = [p for p in str(text).replace(" ", ",").split(",") if p]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError as exc:
+        raise InputError(f"--wrench must be 6 comma-separated numbers Fx,Fy,Fz,tau_x,tau_y,tau_z [N, N m], "
+                         f"got {text!r}") from exc
+    if len(values) != 6:
+        raise InputError(f"--wrench must have 6 comma-separated numbers Fx,Fy,Fz,tau_x,tau_y,tau_z [N, N m], "
+                         f"got {len(values)} in {text!r}")
+    return np.array(values)
+
+
+def parse_motor_numbers(text: str | None, n_rotors: int) -> list[int]:
+    """"3,4" (1-based motor numbers) -> [2, 3] (0-based indices); InputError for anything else."""
+    if text is None or str(text).strip() == "":
+        return []
+    indices = []
+    for part in str(text).split(","):
+        try:
+            motor = int(part)
+        except ValueError as exc:
+            raise InputError(f"--failed must be comma-separated motor numbers 1..{n_rotors}, got {text!r}") from exc
+        if not 1 <= motor <= n_rotors:
+            raise InputError(f"--failed: motor {motor} does not exist; this airframe has motors 1..{n_rotors}")
+        indices.append(motor - 1)
+    return indices
+
+
+def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``allocate`` on an ``argparse`` sub-parsers object; returns the new parser."""
+    p = subparsers.add_parser("allocate", help="allocate a body wrench to rotor speeds (QP or a baseline)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--wrench", required=True, help="Fx,Fy,Fz,tau_x,tau_y,tau_z in B [N, N m]; "
+                                                   "use --wrench=... if Fx is negative")
+    p.add_argument("--airframe", default=None, help="preset name (default, hexa_x, hexa_plus, quad_x, quad_plus, "
+                                                    "octo_x) or an airframe .toml file; default: the paper's Hexa X")
+    p.add_argument("--tilt", type=float, default=None, help="tilt angle gamma [deg]")
+    p.add_argument("--scheme", choices=("radial", "tangential"), default=None, help="tilt scheme")
+    p.add_argument("--configuration", choices=("inward", "outward"), default=None,
+                   help="radial tilt: CR of eq. 11 (inward, default) or eq. 10 (outward)")
+    p.add_argument("--failed", default=None, help="failed motors, 1-based PX4 numbers, e.g. 3 or 3,4")
+    p.add_argument("--method", choices=METHODS, default="qp",
+                   help="qp (default), inverse (eq. 17), pinv (pseudo-inverse + clip), px4 (sequential "
+                        "desaturation)")
+    p.add_argument("--backend", default="fast", help="QP backend: fast (default) or a qpsolvers solver name")
+    p.add_argument("--priorities", action="store_true",
+                   help="lexicographic priorities: roll/pitch torque > force > yaw torque")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``mrctrl allocate``; errors are raised as mrctrl exceptions (the CLI prints them)."""
+    from mrctrl.airframe_io import resolve_airframe
+
+    from .baselines import baseline
+    from .qp import QPAllocator
+
+    wrench = parse_wrench(args.wrench)
+    airframe = resolve_airframe(args.airframe, args.tilt, args.scheme, getattr(args, "configuration", None))
+    failed = parse_motor_numbers(args.failed, airframe.n_rotors)
+    if failed:
+        airframe = airframe.with_failed_rotors(failed)
+    if args.method == "qp":
+        allocator = QPAllocator(airframe, args.backend, priorities="default" if args.priorities else None)
+    else:
+        allocator = baseline(args.method, airframe)
+    result = allocator.allocate(wrench)
+    if args.json:
+        print(json.dumps({"airframe": airframe.name, "method": args.method,
+                          "failed_motors": [i + 1 for i in airframe.failed_rotors], **result.to_dict()}))
+    else:
+        print(_text(airframe.name, args.method, result))
+    return 1 if result.status is AllocationStatus.SOLVER_ERROR else 0
+
+
+def _text(name: str, method: str, r: Any) -> str:
+    lines = [f"airframe {name}, method {method}, backend {r.backend}: status {r.status.value}"
+             + (f" ({r.message})" if r.message else ""),
+             f"solve time {r.solve_time * 1e6:.1f} us", "",
+             "component   requested    achieved       error"]
+    for i, (label, unit) in enumerate(zip(WRENCH_LABELS, WRENCH_UNITS, strict=True)):
+        lines.append(f"{label:>5} [{unit:>3}] {r.requested_wrench[i]:11.5g} {r.achieved_wrench[i]:11.5g} "
+                     f"{r.wrench_error[i]:11.3g}")
+    lines += ["", "motor        rpm    omega^2 [rad^2/s^2]  saturated"]
+    for i in range(r.omega_squared.size):
+        failed = r.u_max[i] == r.u_min[i] == 0
+        lines.append(f"{i + 1:>5} {r.rpm[i]:10.1f} {r.omega_squared[i]:20.6g}  "
+                     f"{'failed' if failed else ('yes' if r.saturated[i] else 'no')}")
+    return "\n".join(lines)
