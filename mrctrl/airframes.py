@@ -138,7 +138,10 @@ def default(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = 
     ``default(tilt_deg=g)`` is the same vehicle with the rotors tilted as in the paper's analysed case
     (eq. 9 with CR of eq. 11), so it needs more than 3480 rpm to hover.
     """
-    return hexa_x(tilt_deg, scheme, configuration, name=kw.pop("name", "default"), **kw)
+    if "name" not in kw:
+        kw["name"] = "default" if tilt_deg == 0 else \
+            f"default-{scheme}{'-' + configuration if scheme == 'radial' else ''}-{tilt_deg:g}deg"
+    return hexa_x(tilt_deg, scheme, configuration, **kw)
 
 
 PRESETS: dict[str, Callable[..., Airframe]] = {
