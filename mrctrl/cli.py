@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -124,6 +125,17 @@ def _sections() -> list[tuple[str, Any]]:
             ("mpc", mpc_section)]
 
 
+def _number_section(markdown: str, number: int) -> str:
+    """Give the section's first ``## `` heading the number it has in the index (sections are written
+    independently, each by its own package)."""
+    lines = markdown.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("## "):
+            lines[i] = f"## {number}. " + re.sub(r"^\d+\.\s*", "", line[3:])
+            break
+    return "\n".join(lines)
+
+
 def _cmd_paper(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -137,7 +149,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             continue
         t0 = time.perf_counter()
         print(f"[mrctrl paper] section {name} ...", file=sys.stderr)
-        parts.append(fn(out / name, progress=not args.quiet).replace("](", f"]({name}/").replace(
+        text = fn(out / name, progress=not args.quiet)
+        parts.append(_number_section(text, len(timings) + 1).replace("](", f"]({name}/").replace(
             f"]({name}/http", "](http"))
         timings.append((name, time.perf_counter() - t0))
     parts += ["", "---", "Section run times: " + ", ".join(f"{n} {s:.1f} s" for n, s in timings)]

@@ -1,0 +1,200 @@
+"""Frozen, validated configuration of the nonlinear MPC: cost weights and solver / horizon settings.
+
+Units
+    Weights are on squared errors of the 12-state Euler prediction (see :mod:`mrctrl.conventions`):
+    position [1/m^2], attitude (ZYX Euler angles) [1/rad^2], velocity [s^2/m^2], body rates [s^2/rad^2].
+    The input weight acts on the normalised deviation from hover, ``(u - u_hover) / u_max`` with
+    ``u = omega^2`` and ``u_max = omega_max^2`` (dimensionless), so that it does not depend on the propeller.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from mrctrl.errors import InputError
+
+SOLVER_NAMES: tuple[str, ...] = ("fast", "rti", "ipopt", "sqp", "fatrop")
+"""Solver names accepted by :class:`MPCConfig` (``"rti"`` is an alias of ``"fast"``); see
+:mod:`controllers.mpc.solvers` for what each one is."""
+
+TERMINAL_COSTS: tuple[str, ...] = ("dare", "scaled")
+
+
+def _triple(name: str, value: Any) -> tuple[float, float, float]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"MPCWeights.{name} must be 3 numbers >= 0, got {value!r}") from exc
+    if arr.size == 1:
+        arr = np.repeat(arr, 3)
+    if arr.size != 3 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise InputError(f"MPCWeights.{name} must be 3 finite numbers >= 0, got {value!r}")
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+def _positive(owner: str, name: str, value: Any, allow_none: bool = False, allow_zero: bool = False) -> Any:
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{owner}.{name} must be a number, got {value!r}") from exc
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise InputError(f"{owner}.{name} must be {'>= 0' if allow_zero else '> 0'} and finite, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class MPCWeights:
+    """Diagonal quadratic weights of the tracking cost (units in the module docstring).
+
+    Attributes
+        position, attitude, velocity, rates: per-axis stage weights (x, y, z) / (roll, pitch, yaw) /
+            (vx, vy, vz) / (p, q, r); a single number is used for all three axes.
+        input: weight on ``((u - u_hover) / u_max)^2`` per rotor.
+        terminal: ``"dare"`` - the terminal weight is the discrete-time LQR cost-to-go of the hover
+            linearisation (infinite-horizon tail, the usual stabilising choice); ``"scaled"`` - the stage
+            state weight times ``terminal_scale``.
+        terminal_scale: factor for ``terminal="scaled"``.
+    """
+
+    position: Any = (60.0, 60.0, 80.0)
+    attitude: Any = (100.0, 100.0, 30.0)
+    velocity: Any = (6.0, 6.0, 6.0)
+    rates: Any = (1.0, 1.0, 1.0)
+    input: float = 0.3
+    terminal: str = "dare"
+    terminal_scale: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("position", "attitude", "velocity", "rates"):
+            object.__setattr__(self, name, _triple(name, getattr(self, name)))
+        object.__setattr__(self, "input", _positive("MPCWeights", "input", self.input))
+        if self.terminal not in TERMINAL_COSTS:
+            raise InputError(f"MPCWeights.terminal must be one of {TERMINAL_COSTS}, got {self.terminal!r}")
+        object.__setattr__(self, "terminal_scale",
+                           _positive("MPCWeights", "terminal_scale", self.terminal_scale, allow_zero=True))
+        if min(self.position + self.attitude + self.velocity + self.rates) <= 0 and self.terminal == "dare":
+            raise InputError("MPCWeights: terminal='dare' needs every state weight > 0 (the Riccati equation "
+                             f"needs a positive definite state weight), got {self.state_diagonal().tolist()}")
+
+    def state_diagonal(self) -> np.ndarray:
+        """The stage state weight diagonal (12,) in the Euler state order."""
+        return np.array(self.position + self.attitude + self.velocity + self.rates, dtype=float)
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Settings of :class:`~controllers.mpc.nmpc.NMPC`.
+
+    Attributes
+        horizon: number of shooting intervals N.
+        dt: shooting interval [s] (prediction step); the horizon spans ``horizon * dt`` seconds.
+        substeps: RK4 steps per shooting interval (the model's ``rk4_step(dt, substeps)``).
+        weights: cost weights.
+        solver: one of :data:`SOLVER_NAMES` (``"fast"``: real-time iteration; ``"ipopt"``: warm-started
+            IPOPT; ``"sqp"``: sqpmethod + HPIPM with Gauss-Newton Hessian; ``"fatrop"``).
+        control_period: controller period [s] (the :class:`~mrctrl.protocols.Controller` ``period``);
+            ``None`` means ``dt``. When it differs from ``dt`` the warm start is the previous plan
+            interpolated at the new time.
+        rate_limit: bound on ``|d(omega^2)/dt|`` [rad^2/s^3] between consecutive inputs (and against the
+            previously applied command), or None. Supported by ``"fast"`` and ``"ipopt"``.
+        max_tilt_deg: hard bound on |roll| and |pitch| [deg] of the predicted states k >= 1, or None.
+        idle_speed_fraction: lowest rotor speed the MPC plans, as a fraction of ``omega_max`` (working rotors;
+            the bound is ``max(omega_min, min(fraction * omega_max, omega_hover))^2``, so a rotor that the
+            hover trim stops - e.g. opposite a failed one - may still stop). Motors are not stopped in flight, and it
+            keeps the gyroscopic term's Jacobian (d sqrt(u)/du, unbounded at u = 0) finite, which the QP needs
+            to stay well conditioned. 0 plans down to ``airframe.rotor_limits()``.
+        max_iterations: iteration limit per solve; None = solver default (``"fast"``: 1, i.e. one QP per
+            step; ``"sqp"``: 10; ``"ipopt"``/``"fatrop"``: 100).
+        tolerance: convergence tolerance of the iterative solvers (``"fast"`` with more than one
+            iteration stops once the largest input step is below ``tolerance`` in u/u_max).
+        max_solve_time: wall-time limit per solve [s] for IPOPT, or None.
+        compile: compile the model Functions to C (cached by :mod:`mrctrl.codegen`).
+        raise_on_failure: raise :class:`~mrctrl.errors.SolverError` instead of returning a fallback.
+    """
+
+    horizon: int = 20
+    dt: float = 0.05
+    substeps: int = 1
+    weights: MPCWeights = field(default_factory=MPCWeights)
+    solver: str = "fast"
+    control_period: float | None = None
+    rate_limit: float | None = None
+    max_tilt_deg: float | None = None
+    idle_speed_fraction: float = 0.1
+    max_iterations: int | None = None
+    tolerance: float = 1e-6
+    max_solve_time: float | None = None
+    compile: bool = True
+    raise_on_failure: bool = False
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if isinstance(self.horizon, bool) or int(self.horizon) != self.horizon or self.horizon < 1:
+            raise InputError(f"MPCConfig.horizon must be a positive integer, got {self.horizon!r}")
+        set_(self, "horizon", int(self.horizon))
+        set_(self, "dt", _positive("MPCConfig", "dt [s]", self.dt))
+        if isinstance(self.substeps, bool) or int(self.substeps) != self.substeps or self.substeps < 1:
+            raise InputError(f"MPCConfig.substeps must be a positive integer, got {self.substeps!r}")
+        set_(self, "substeps", int(self.substeps))
+        if not isinstance(self.weights, MPCWeights):
+            raise InputError(f"MPCConfig.weights must be an MPCWeights, got {type(self.weights).__name__}")
+        if self.solver not in SOLVER_NAMES:
+            raise InputError(f"MPCConfig.solver must be one of {SOLVER_NAMES}, got {self.solver!r}")
+        if self.solver == "rti":
+            set_(self, "solver", "fast")
+        set_(self, "control_period",
+             _positive("MPCConfig", "control_period [s]", self.control_period, allow_none=True))
+        if self.control_period is not None and self.control_period > self.horizon * self.dt:
+            raise InputError(f"MPCConfig.control_period must not exceed the horizon {self.horizon * self.dt:g} s, "
+                             f"got {self.control_period!r}")
+        set_(self, "rate_limit", _positive("MPCConfig", "rate_limit [rad^2/s^3]", self.rate_limit, allow_none=True))
+        if self.rate_limit is not None and self.solver in ("sqp", "fatrop"):
+            raise InputError(f"MPCConfig.rate_limit couples consecutive stages, which the structured QP of "
+                             f"solver={self.solver!r} cannot express; use solver='fast' or 'ipopt'")
+        set_(self, "max_tilt_deg", _positive("MPCConfig", "max_tilt_deg", self.max_tilt_deg, allow_none=True))
+        if self.max_tilt_deg is not None and self.max_tilt_deg >= 90:
+            raise InputError(f"MPCConfig.max_tilt_deg must be < 90 deg (ZYX Euler singularity), got "
+                             f"{self.max_tilt_deg!r}")
+        frac = _positive("MPCConfig", "idle_speed_fraction", self.idle_speed_fraction, allow_zero=True)
+        if frac >= 1:
+            raise InputError(f"MPCConfig.idle_speed_fraction must be < 1, got {self.idle_speed_fraction!r}")
+        set_(self, "idle_speed_fraction", frac)
+        if self.max_iterations is not None:
+            if isinstance(self.max_iterations, bool) or int(self.max_iterations) != self.max_iterations \
+                    or self.max_iterations < 1:
+                raise InputError(f"MPCConfig.max_iterations must be a positive integer or None, got "
+                                 f"{self.max_iterations!r}")
+            set_(self, "max_iterations", int(self.max_iterations))
+        set_(self, "tolerance", _positive("MPCConfig", "tolerance", self.tolerance))
+        set_(self, "max_solve_time", _positive("MPCConfig", "max_solve_time [s]", self.max_solve_time,
+                                               allow_none=True))
+        set_(self, "compile", bool(self.compile))
+        set_(self, "raise_on_failure", bool(self.raise_on_failure))
+
+    @property
+    def period(self) -> float:
+        """The controller period [s] (``control_period`` or ``dt``)."""
+        return self.dt if self.control_period is None else self.control_period
+
+    @property
+    def iteration_limit(self) -> int:
+        """``max_iterations`` or the solver's default."""
+        if self.max_iterations is not None:
+            return self.max_iterations
+        return {"fast": 1, "sqp": 10}.get(self.solver, 100)
+
+    def replace(self, **changes: Any) -> MPCConfig:
+        """A validated copy with some fields changed."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise InputError(f"MPCConfig has no field(s) {unknown}; known: {sorted(known)}")
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return MPCConfig(**values)

@@ -1,0 +1,356 @@
+"""Nonlinear MPC for multirotor trajectory tracking (:class:`NMPC`).
+
+Problem: see :mod:`controllers.mpc.ocp` (multiple shooting on the model's ``rk4_step``, Euler 12-state
+prediction, omega^2 inputs within ``airframe.rotor_limits()``, quadratic full-pose tracking cost around hover
+with a terminal cost, a 6-vector disturbance parameter). Solvers: :mod:`controllers.mpc.solvers`.
+
+Each step
+    1. checks the measurement (13-state quaternion, or 12-state Euler) and the reference samples;
+    2. updates the disturbance observer, if one is attached (:meth:`NMPC.step` only);
+    3. warm-starts from the previous usable plan shifted to the current time (interpolated when the
+       control period is not a multiple of ``dt``), or from hover;
+    4. solves, maps the solver status (:mod:`controllers.mpc.results`), and on failure applies the
+       fallback: the previous usable plan's input for the current time, else the hover trim.
+
+The command is always finite and within the rotor limits; with ``raise_on_failure=True`` a failed step
+raises :class:`~mrctrl.errors.SolverError` instead.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mrctrl.airframe import Airframe
+from mrctrl.conventions import N_EULER_STATES, N_QUATERNION_STATES, quaternion_state_to_euler_state
+from mrctrl.errors import InputError, SolverError
+
+from .backend import BackendSolution, SolveInputs
+from .config import MPCConfig, MPCWeights
+from .observer import DisturbanceObserver, ObserverConfig
+from .ocp import TrackingOCP
+from .results import FallbackSource, MPCResult, MPCStatus
+from .solvers import make_backend
+from .target import TargetGenerator
+
+
+@dataclass(frozen=True)
+class _ReferenceSample:
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    euler: np.ndarray
+    euler_rate: np.ndarray
+
+
+class HoldReference:
+    """Hold a fixed position [m] (E) and yaw [rad], level, at rest: the NMPC's default reference."""
+
+    def __init__(self, position: Any = (0.0, 0.0, 0.0), yaw: float = 0.0) -> None:
+        self.position = np.asarray(position, dtype=float).reshape(3)
+        self.yaw = float(yaw)
+
+    def sample(self, t: Any) -> _ReferenceSample:
+        """Samples at times t (N,) [s]: the fixed position, zero velocity/acceleration, level at ``yaw``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        zeros = np.zeros((t.size, 3))
+        euler = zeros.copy()
+        euler[:, 2] = self.yaw
+        return _ReferenceSample(t, np.tile(self.position, (t.size, 1)), zeros, zeros, euler, zeros)
+
+
+@dataclass
+class _Plan:
+    t0: float
+    X: np.ndarray  # (N+1, 12)
+    U: np.ndarray  # (N, n) normalised
+
+
+_CONFIG_DEFAULTS = dict(control_period=None, max_tilt_deg=None, idle_speed_fraction=0.1, max_iterations=None,
+                        tolerance=1e-6, max_solve_time=None, compile=True, raise_on_failure=False)
+
+
+class NMPC:
+    """Nonlinear model predictive controller; a :class:`~mrctrl.protocols.Controller`.
+
+    Parameters
+        airframe: the vehicle (its ``build_model`` Functions are reused).
+        horizon: shooting intervals N.  dt: interval [s].  substeps: RK4 steps per interval.
+        weights: :class:`MPCWeights` (default weights when None).
+        reference: object with ``sample(t) -> ReferenceSample`` (``mrctrl.references``); default: hold the
+            origin, level.
+        solver: ``"fast"`` (real-time iteration), ``"ipopt"``, ``"sqp"``, ``"fatrop"``.
+        rate_limit: |d(omega^2)/dt| bound [rad^2/s^3] or None.
+        observer: a :class:`DisturbanceObserver`, an :class:`ObserverConfig` or True (default observer), or
+            None; its estimate feeds the disturbance parameter in :meth:`step`.
+        control_period, max_tilt_deg, idle_speed_fraction, max_iterations, tolerance, max_solve_time,
+        compile, raise_on_failure: see :class:`MPCConfig`.
+        wind: air velocity [m/s] in E assumed by the prediction (default 0: the observer absorbs it).
+        config: a complete :class:`MPCConfig` instead of the individual settings above.
+    """
+
+    def __init__(
+        self,
+        airframe: Airframe,
+        horizon: int = 20,
+        dt: float = 0.05,
+        weights: MPCWeights | None = None,
+        reference: Any = None,
+        substeps: int = 1,
+        solver: str = "fast",
+        rate_limit: float | None = None,
+        observer: DisturbanceObserver | ObserverConfig | bool | None = None,
+        *,
+        control_period: float | None = None,
+        max_tilt_deg: float | None = None,
+        idle_speed_fraction: float = 0.1,
+        max_iterations: int | None = None,
+        tolerance: float = 1e-6,
+        max_solve_time: float | None = None,
+        compile: bool = True,
+        raise_on_failure: bool = False,
+        wind: Any = None,
+        config: MPCConfig | None = None,
+    ) -> None:
+        if not isinstance(airframe, Airframe):
+            raise InputError(f"airframe must be an Airframe, got {type(airframe).__name__}")
+        if config is None:
+            config = MPCConfig(
+                horizon=horizon, dt=dt, substeps=substeps, weights=weights if weights is not None else MPCWeights(),
+                solver=solver, control_period=control_period, rate_limit=rate_limit, max_tilt_deg=max_tilt_deg,
+                idle_speed_fraction=idle_speed_fraction, max_iterations=max_iterations, tolerance=tolerance,
+                max_solve_time=max_solve_time, compile=compile, raise_on_failure=raise_on_failure)
+        else:
+            given = dict(horizon=horizon, dt=dt, weights=weights, substeps=substeps, solver=solver,
+                         rate_limit=rate_limit, control_period=control_period, max_tilt_deg=max_tilt_deg,
+                         idle_speed_fraction=idle_speed_fraction, max_iterations=max_iterations,
+                         tolerance=tolerance, max_solve_time=max_solve_time, compile=compile,
+                         raise_on_failure=raise_on_failure)
+            defaults = dict(_CONFIG_DEFAULTS, horizon=20, dt=0.05, weights=None, substeps=1, solver="fast",
+                            rate_limit=None)
+            clash = sorted(k for k, v in given.items() if v != defaults[k])
+            if clash:
+                raise InputError(f"NMPC: pass either config= or individual settings, not both (got {clash})")
+            if not isinstance(config, MPCConfig):
+                raise InputError(f"NMPC config must be an MPCConfig, got {type(config).__name__}")
+        self.airframe = airframe
+        self.config = config
+        self.ocp = TrackingOCP(airframe, config)
+        self._backend = make_backend(self.ocp)
+        b = self.ocp.bounds
+        self._target = TargetGenerator(airframe, self.ocp.u_scale, b.u_lower, b.u_upper, config.dt,
+                                       b.max_tilt if b.max_tilt is not None else np.radians(45.0))
+        self.reference = reference
+        wind_arr = np.zeros(3) if wind is None else np.asarray(wind, dtype=float).reshape(-1)
+        if wind_arr.shape != (3,) or not np.all(np.isfinite(wind_arr)):
+            raise InputError(f"wind must be 3 finite numbers [m/s], got {wind!r}")
+        self.wind = wind_arr
+        self.observer = self._make_observer(observer)
+        self._lower, self._upper = airframe.rotor_limits()
+        self._plan: _Plan | None = None
+        self._last_command: np.ndarray | None = None
+        self.last_result: MPCResult | None = None
+
+    # ------------------------------------------------------------------ configuration
+    def _make_observer(self, observer: Any) -> DisturbanceObserver | None:
+        if observer is None or observer is False:
+            return None
+        if observer is True:
+            return DisturbanceObserver(self.airframe, self.period)
+        if isinstance(observer, ObserverConfig):
+            return DisturbanceObserver(self.airframe, self.period, observer)
+        if isinstance(observer, DisturbanceObserver):
+            return observer
+        raise InputError(f"observer must be a DisturbanceObserver, ObserverConfig, True or None, got {observer!r}")
+
+    @property
+    def period(self) -> float:
+        """Controller period [s] (Controller protocol)."""
+        return self.config.period
+
+    @property
+    def solver(self) -> str:
+        """Name of the solver backend in use (``"fast"``, ``"ipopt"``, ``"sqp"``, ``"fatrop"``)."""
+        return self._backend.name
+
+    @property
+    def reference(self) -> Any:
+        """The reference (an object with ``sample(t)``); assignable between steps."""
+        return self._reference
+
+    @reference.setter
+    def reference(self, reference: Any) -> None:
+        if reference is None:
+            reference = HoldReference()
+        if not callable(getattr(reference, "sample", None)):
+            raise InputError(f"reference must have a sample(t) method, got {type(reference).__name__}")
+        self._reference = reference
+
+    @property
+    def hover_command(self) -> np.ndarray:
+        """Hover trim omega^2 (n,) [rad^2/s^2] (the last-resort fallback)."""
+        return self.ocp.u_hover.copy()
+
+    def reset(self) -> None:
+        """Forget the warm start, the previous command and the observer state."""
+        self._plan = None
+        self._last_command = None
+        self.last_result = None
+        self._backend.reset()
+        if self.observer is not None:
+            self.observer.reset()
+
+    def target_trajectory(self, t: float, disturbance: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """The targets the cost tracks at time ``t`` [s]: Euler states (N+1, 12) and inputs omega^2 (N, n)
+        [rad^2/s^2], for ``disturbance`` (6,) or the observer's current estimate (see :mod:`.target`)."""
+        refs, acc = self.ocp.reference_trajectory(self._reference, float(t))
+        states, u_n = self._target(refs, acc, self._disturbance(disturbance))
+        return states, u_n * self.ocp.u_scale
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, state: Any, omega_squared: Any, disturbance: Any = None, wind: Any = None) -> np.ndarray:
+        """The prediction model: Euler states (N+1, 12) from ``state`` (12 or 13) under inputs (N, n) omega^2."""
+        x0 = self._euler_state(np.asarray(state, dtype=float).ravel())
+        U = np.atleast_2d(np.asarray(omega_squared, dtype=float)) / self.ocp.u_scale
+        if U.shape[1] != self.ocp.nu:
+            raise InputError(f"omega_squared must have {self.ocp.nu} columns, got shape {U.shape}")
+        return self.ocp.rollout(x0, U, self.wind if wind is None else wind, disturbance)
+
+    # ------------------------------------------------------------------ Controller protocol
+    def step(self, t: float, state: Any) -> MPCResult:
+        """Observer update (when attached) and one MPC solve at time ``t`` [s] from the measured ``state``."""
+        start = time.perf_counter()
+        disturbance = None
+        if self.observer is not None:
+            disturbance = self.observer.update(t, state, self._last_command)
+        return self._solve(float(t), state, disturbance, start)
+
+    def solve(self, t: float, state: Any, disturbance: Any = None) -> MPCResult:
+        """One MPC solve at time ``t`` [s] from ``state`` (13 quaternion or 12 Euler).
+
+        ``disturbance`` (6,) [N (E), N m (B)] overrides the observer's current estimate.
+        """
+        return self._solve(float(t), state, disturbance, time.perf_counter())
+
+    # ------------------------------------------------------------------ internals
+    def _euler_state(self, arr: np.ndarray) -> np.ndarray:
+        if arr.shape == (N_QUATERNION_STATES,):
+            return quaternion_state_to_euler_state(arr)
+        if arr.shape == (N_EULER_STATES,):
+            return arr.copy()
+        raise InputError(f"state must have 13 (quaternion) or 12 (Euler) elements, got shape {arr.shape}")
+
+    def _disturbance(self, disturbance: Any) -> np.ndarray:
+        if disturbance is None:
+            if self.observer is not None:
+                return self.observer.estimate
+            return np.zeros(6)
+        d = np.asarray(disturbance, dtype=float).reshape(-1)
+        if d.shape != (6,):
+            raise InputError(f"disturbance must be 6 numbers [Fx, Fy, Fz (E) N, tx, ty, tz (B) N m], got {d.shape}")
+        return d
+
+    def _solve(self, t: float, state: Any, disturbance: Any, start: float) -> MPCResult:
+        cfg, ocp = self.config, self.ocp
+        arr = np.asarray(state, dtype=float).ravel()
+        if arr.shape not in ((N_QUATERNION_STATES,), (N_EULER_STATES,)):
+            raise InputError(f"state must have 13 (quaternion) or 12 (Euler) elements, got shape {arr.shape}")
+        d = self._disturbance(disturbance)
+        if not np.all(np.isfinite(arr)) or (arr.size == 13 and np.linalg.norm(arr[3:7]) < 1e-6):
+            return self._fail(t, start, None, MPCStatus.INVALID_STATE, "invalid state",
+                              "measured state is not finite (or has a zero quaternion)", d)
+        x0 = self._euler_state(arr)
+        try:
+            refs, acc = ocp.reference_trajectory(self._reference, t)
+        except Exception as exc:  # a user reference object failing must not stop the loop
+            return self._fail(t, start, x0, MPCStatus.INVALID_REFERENCE, "reference error",
+                              f"reference.sample raised {type(exc).__name__}: {exc}", d)
+        if not (np.all(np.isfinite(refs)) and np.all(np.isfinite(acc))):
+            return self._fail(t, start, x0, MPCStatus.INVALID_REFERENCE, "non-finite reference",
+                              "the reference has non-finite samples over the horizon", d)
+        x0[5] += 2 * math.pi * round((refs[0, 5] - x0[5]) / (2 * math.pi))
+        if not np.all(np.isfinite(d)):
+            d = np.zeros(6)
+        refs, u_ref = self._target(refs, acc, d)
+        X_guess, U_guess, shift = self._warm_start(t, x0, u_ref)
+        u_prev = None if self._last_command is None else self._last_command / ocp.u_scale
+        inputs = SolveInputs(x0, X_guess, U_guess, refs, u_ref, d, self.wind, u_prev, shift)
+        try:
+            sol = self._backend.solve(inputs)
+        except Exception as exc:  # the loop boundary: report, fall back, never propagate (unless asked)
+            sol = BackendSolution(X_guess, U_guess, MPCStatus.SOLVER_FAILED, "exception", 0, float("nan"),
+                                  time.perf_counter() - start, f"{type(exc).__name__}: {exc}")
+        if not sol.status.usable:
+            return self._fail(t, start, x0, sol.status, sol.raw_status, sol.message, d, sol)
+        U = np.clip(sol.U, ocp.bounds.u_lower, ocp.bounds.u_upper)
+        self._plan = _Plan(t, np.array(sol.X), U)
+        command = np.clip(U[0] * ocp.u_scale, self._lower, self._upper)
+        result = MPCResult(
+            omega_squared=command, status=sol.status, fallback=False, fallback_source=FallbackSource.NONE, t=t,
+            predicted_times=t + cfg.dt * np.arange(ocp.N + 1), predicted_states=sol.X,
+            predicted_inputs=U * ocp.u_scale, iterations=sol.iterations, solve_time=time.perf_counter() - start,
+            solver_time=sol.solver_time, cost=sol.cost, solver=self._backend.name, raw_status=sol.raw_status,
+            message=sol.message, disturbance=d)
+        return self._finish(t, result)
+
+    def _finish(self, t: float, result: MPCResult) -> MPCResult:
+        self._last_command = result.omega_squared.copy()
+        self.last_result = result
+        return result
+
+    def _warm_start(self, t: float, x0: np.ndarray, u_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        ocp = self.ocp
+        N = ocp.N
+        plan = self._plan
+        if plan is None or t - plan.t0 < 0 or t - plan.t0 >= N * ocp.dt:
+            X = np.tile(x0, (N + 1, 1))
+            X[:, 6:] = 0.0
+            X[0] = x0
+            return X, u_ref.copy(), 0
+        X, U = self._shifted_plan(plan, t)
+        tau = (t - plan.t0) / ocp.dt
+        shift = int(round(tau)) if abs(tau - round(tau)) < 1e-6 else 0
+        X[0] = x0
+        return X, U, shift
+
+    def _shifted_plan(self, plan: _Plan, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The plan evaluated at t + k dt: states interpolated linearly, inputs held (ZOH); held at the end."""
+        N, dt = self.ocp.N, self.ocp.dt
+        tau = (t - plan.t0) / dt + np.arange(N + 1)
+        lo = np.clip(np.floor(tau + 1e-9).astype(int), 0, N)
+        hi = np.minimum(lo + 1, N)
+        frac = np.clip(tau - lo, 0.0, 1.0)[:, None]
+        X = plan.X[lo] * (1 - frac) + plan.X[hi] * frac
+        U = plan.U[np.clip(lo[:N], 0, N - 1)]
+        return X, U
+
+    def _fail(self, t: float, start: float, x0: np.ndarray | None, status: MPCStatus, raw: str, message: str,
+              d: np.ndarray, sol: BackendSolution | None = None) -> MPCResult:
+        ocp = self.ocp
+        if self.config.raise_on_failure:
+            raise SolverError(f"NMPC step at t={t:.4g} s failed: {status.value} ({raw}): {message}")
+        plan = self._plan
+        if plan is not None and 0 <= t - plan.t0 < ocp.N * ocp.dt:
+            X, U = self._shifted_plan(plan, t)
+            source = FallbackSource.PREVIOUS_PLAN
+            detail = f"applied the plan of t={plan.t0:.4g} s"
+        else:
+            base = np.zeros(N_EULER_STATES) if x0 is None else x0
+            X = np.tile(base, (ocp.N + 1, 1))
+            U = np.tile(ocp.u_hover_n, (ocp.N, 1))
+            source = FallbackSource.HOVER
+            detail = "applied the hover trim"
+        command = np.clip(U[0] * ocp.u_scale, self._lower, self._upper)
+        result = MPCResult(
+            omega_squared=command, status=status, fallback=True, fallback_source=source, t=t,
+            predicted_times=t + ocp.dt * np.arange(ocp.N + 1), predicted_states=np.nan_to_num(X),
+            predicted_inputs=U * ocp.u_scale, iterations=0 if sol is None else sol.iterations,
+            solve_time=time.perf_counter() - start, solver_time=0.0 if sol is None else sol.solver_time,
+            cost=float("nan"), solver=self._backend.name, raw_status=raw, message=f"{message}; {detail}",
+            disturbance=d)
+        return self._finish(t, result)

@@ -1,0 +1,155 @@
+"""Disturbance observer for offset-free tracking: estimates the external force (E) and torque (B).
+
+Method (a discrete momentum observer)
+    Between two measurements ``x_{k-1}``, ``x_k`` taken ``h`` seconds apart under the applied input
+    ``u_{k-1}`` (zero-order hold), the model's own quaternion ``rk4_step(h)`` predicts ``x_k`` with the current
+    estimate ``d_hat`` as its disturbance input. Whatever the model did not explain is external:
+
+        F_hat   <- F_hat   + L_F  m   (v_k - v_pred) / h          (E, N)
+        tau_hat <- tau_hat + L_tau J (w_k - w_pred) / h          (B, N m)
+
+    with ``L = 1 - exp(-h / time_constant)``, so a step in the true disturbance is followed with that first-
+    order time constant (a steady-state Kalman filter of a random-walk disturbance has this form). Wind acts
+    through drag the model knows only for still air, so a steady wind shows up as a constant external force -
+    which is what the MPC's disturbance parameter needs to remove the offset.
+
+The estimate is clamped to ``max_force`` / ``max_torque``; non-finite measurements are skipped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mrctrl.airframe import Airframe
+from mrctrl.codegen import compile_function
+from mrctrl.conventions import N_QUATERNION_STATES, Q_RATES, Q_VEL, euler_state_to_quaternion_state
+from mrctrl.errors import InputError
+from mrctrl.model import build_model
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Settings of :class:`DisturbanceObserver`.
+
+    Attributes
+        force_time_constant: response time of the force estimate [s].
+        torque_time_constant: response time of the torque estimate [s].
+        estimate_torque: estimate the torque too (otherwise it stays 0).
+        max_force: clamp of |F_hat| per axis [N]; None = the vehicle weight.
+        max_torque: clamp of |tau_hat| per axis [N m]; None = 2 N m.
+    """
+
+    force_time_constant: float = 0.25
+    torque_time_constant: float = 0.5
+    estimate_torque: bool = True
+    max_force: float | None = None
+    max_torque: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("force_time_constant", "torque_time_constant"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"ObserverConfig.{name} must be > 0 s, got {v!r}")
+        for name in ("max_force", "max_torque"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"ObserverConfig.{name} must be > 0 or None, got {v!r}")
+
+
+class DisturbanceObserver:
+    """Estimate ``d = [F_ext (E) N, tau_ext (B) N m]`` from measured states and applied inputs.
+
+    ``period`` [s] is the nominal time between updates (the controller period); other intervals are
+    handled with their own RK4 step.
+    """
+
+    def __init__(self, airframe: Airframe, period: float, config: ObserverConfig | None = None,
+                 substeps: int = 2) -> None:
+        if not (math.isfinite(period) and period > 0):
+            raise InputError(f"period must be > 0 s, got {period!r}")
+        self.airframe = airframe
+        self.period = float(period)
+        self.config = ObserverConfig() if config is None else config
+        self.substeps = int(substeps)
+        self._model = build_model(airframe)
+        self._mass = airframe.mass
+        self._inertia = airframe.inertia_matrix
+        self._max_force = self.config.max_force if self.config.max_force is not None else airframe.weight
+        self._max_torque = self.config.max_torque if self.config.max_torque is not None else 2.0
+        self._steps: dict[float, _BufferedStep] = {}
+        self._step(round(self.period, 9))  # build (and compile) the nominal step now, not inside the loop
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the estimate and forget the previous measurement."""
+        self._estimate = np.zeros(6)
+        self._x_prev: np.ndarray | None = None
+        self._t_prev: float | None = None
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """Current estimate (6,): [F_ext in E (N), tau_ext in B (N m)]."""
+        return self._estimate.copy()
+
+    def update(self, t: float, state: Any, omega_squared: Any) -> np.ndarray:
+        """Take the measurement ``state`` (13 quaternion or 12 Euler) at ``t`` [s]; ``omega_squared`` (n,) is
+        the input applied since the previous update (None before the first command). Returns the estimate."""
+        x = np.asarray(state, dtype=float).ravel()
+        if x.shape == (12,):
+            x = euler_state_to_quaternion_state(x)
+        if x.shape != (N_QUATERNION_STATES,):
+            raise InputError(f"state must have 13 (quaternion) or 12 (Euler) elements, got shape {x.shape}")
+        if not np.all(np.isfinite(x)):
+            return self.estimate
+        x_prev, t_prev = self._x_prev, self._t_prev
+        self._x_prev, self._t_prev = x.copy(), float(t)
+        if x_prev is None or t_prev is None or omega_squared is None:
+            return self.estimate
+        h = float(t) - t_prev
+        u = np.asarray(omega_squared, dtype=float).ravel()
+        if not (h > 1e-9) or not np.all(np.isfinite(u)):
+            return self.estimate
+        x_pred = self._step(round(h, 9))(x_prev, u, self._estimate)
+        cfg = self.config
+        gain_f = 1.0 - math.exp(-h / cfg.force_time_constant)
+        force = self._estimate[:3] + gain_f * self._mass * (x[Q_VEL] - x_pred[Q_VEL]) / h
+        self._estimate[:3] = np.clip(force, -self._max_force, self._max_force)
+        if cfg.estimate_torque:
+            gain_t = 1.0 - math.exp(-h / cfg.torque_time_constant)
+            torque = self._estimate[3:] + gain_t * self._inertia @ (x[Q_RATES] - x_pred[Q_RATES]) / h
+            self._estimate[3:] = np.clip(torque, -self._max_torque, self._max_torque)
+        return self.estimate
+
+    def _step(self, h: float) -> _BufferedStep:
+        if h not in self._steps:
+            self._steps[h] = _BufferedStep(self._model.rk4_step(h, self.substeps, attitude="quaternion"),
+                                           self.airframe.n_rotors)
+        return self._steps[h]
+
+
+class _BufferedStep:
+    """The model's RK4 step, compiled (cached) and called through ``Function.buffer()``; the Function is
+    kept here because a buffer does not keep its Function alive."""
+
+    def __init__(self, step: Any, n_rotors: int) -> None:
+        self.function = compile_function(step)
+        self._x = np.zeros(N_QUATERNION_STATES)
+        self._u = np.zeros(n_rotors)
+        self._wind = np.zeros(3)
+        self._dist = np.zeros(6)
+        self._out = np.zeros(N_QUATERNION_STATES)
+        self._buffer, self._evaluate = self.function.buffer()
+        for i, arr in enumerate((self._x, self._u, self._wind, self._dist)):
+            self._buffer.set_arg(i, memoryview(arr))
+        self._buffer.set_res(0, memoryview(self._out))
+
+    def __call__(self, x: np.ndarray, u: np.ndarray, disturbance: np.ndarray) -> np.ndarray:
+        np.copyto(self._x, x)
+        np.copyto(self._u, u)
+        np.copyto(self._dist, disturbance)
+        self._evaluate()
+        return self._out.copy()

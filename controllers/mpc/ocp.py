@@ -1,0 +1,192 @@
+"""The tracking optimal control problem shared by every MPC solver backend.
+
+Prediction model
+    The 12-state Euler model ``[x, y, z, roll, pitch, yaw, vx, vy, vz, p, q, r]`` of
+    :mod:`mrctrl.conventions`, discretised with the model's own ``rk4_step(dt, substeps, attitude='euler')``
+    (the same ``dynamics`` Function the quaternion plant integrates). Euler angles keep the QP small
+    (12 states, no unit-norm constraint); a hexarotor tracking these references stays far from the
+    pitch = +-90 deg singularity, and ``MPCConfig.max_tilt_deg`` can make that a hard bound. The measured
+    quaternion state is converted on entry, the yaw unwrapped to the reference's branch.
+
+Decision variables
+    Normalised inputs ``u / u_max`` (``u = omega^2``, ``u_max = omega_max^2``) so that inputs and states are
+    both O(1) for the solvers; the stage function multiplies back before calling the model.
+
+Cost (the same function for every backend)
+    sum_{k=0}^{N-1} |x_k - r_k|^2_Q + |u_k - u_ref,k|^2_R  +  |x_N - r_N|^2_P,
+    Q, R diagonal (:class:`~controllers.mpc.config.MPCWeights`), P the DARE solution of the hover
+    linearisation (or ``terminal_scale * Q``). ``r_k``, ``u_ref,k`` are the disturbance-consistent targets of
+    :mod:`controllers.mpc.target`: the reference and the hover trim when nothing accelerates or pushes the
+    vehicle. The disturbance parameter ``d = [F_ext (E) N, tau_ext (B) N m]`` and the wind (air velocity in E)
+    are held constant over the horizon.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from mrctrl.airframe import Airframe
+from mrctrl.conventions import EULER, N_EULER_STATES
+from mrctrl.errors import InputError, NoHoverError
+from mrctrl.model import Model, build_model
+from mrctrl.trim import hover_trim
+
+from .config import MPCConfig
+
+JACOBIAN_FLOOR_FRACTION = 0.05
+"""Rotor speed (fraction of omega_max) below which the stage Jacobians are held at their value there."""
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Normalised input bounds (u / u_max; the lower one raised to the idle speed) and the optional tilt
+    bound [rad]."""
+
+    u_lower: np.ndarray
+    u_upper: np.ndarray
+    max_tilt: float | None
+
+
+class TrackingOCP:
+    """The discretised problem: model Functions, weights, bounds, hover trim, reference stacking.
+
+    Built once per controller; the backends (:mod:`controllers.mpc.solvers`) only read it.
+    """
+
+    def __init__(self, airframe: Airframe, config: MPCConfig) -> None:
+        self.airframe = airframe
+        self.config = config
+        self.model: Model = build_model(airframe)
+        self.N = config.horizon
+        self.dt = config.dt
+        self.nx = N_EULER_STATES
+        self.nu = airframe.n_rotors
+        lo, hi = airframe.rotor_limits()
+        self.u_scale = float(airframe.omega_max**2)
+        try:
+            trim = hover_trim(airframe)
+        except NoHoverError as exc:
+            raise InputError(f"NMPC needs an airframe that can hover; {exc}") from exc
+        self.u_hover = trim.omega_squared.copy()
+        self.u_hover_n = self.u_hover / self.u_scale
+        working = hi > 0
+        # idle speed, but never above the hover trim (a rotor stopped to balance a failed one stays allowed)
+        idle = np.minimum((config.idle_speed_fraction * airframe.omega_max) ** 2, self.u_hover)
+        lo = np.where(working, np.maximum(lo, idle), lo)
+        self.working_rotors = working
+        self.bounds = Bounds(lo / self.u_scale, hi / self.u_scale,
+                             None if config.max_tilt_deg is None else float(np.radians(config.max_tilt_deg)))
+        self.rk4 = self.model.rk4_step(config.dt, config.substeps, attitude="euler")
+
+        x = ca.SX.sym("x", self.nx)
+        un = ca.SX.sym("u_normalised", self.nu)
+        wind = ca.SX.sym("wind", 3)
+        dist = ca.SX.sym("disturbance", 6)
+        x_next = self.rk4(x, un * self.u_scale, wind, dist)
+        self.step = ca.Function("mpc_step", [x, un, wind, dist], [x_next],
+                                ["x", "u_normalised", "wind", "disturbance"], ["x_next"])
+        # The Jacobians are taken at max(u, floor): the gyroscopic term's d sqrt(u)/du is unbounded at a
+        # stopped rotor (the model smooths it to 1/(2 eps)), which would wreck the QP's conditioning for a
+        # rotor that the trim stops; above the floor (every rotor at idle or faster) they are exact.
+        v = ca.SX.sym("u_linearisation", self.nu)
+        x_next_v = self.rk4(x, v * self.u_scale, wind, dist)
+        jac = ca.Function("mpc_stage_jacobians", [x, v, wind, dist],
+                          [ca.jacobian(x_next_v, x), ca.jacobian(x_next_v, v)])
+        A, B = jac(x, ca.fmax(un, JACOBIAN_FLOOR_FRACTION**2), wind, dist)
+        self.stage_linearization = ca.Function(
+            "mpc_stage_linearization", [x, un, wind, dist], [x_next, ca.densify(A), ca.densify(B)],
+            ["x", "u_normalised", "wind", "disturbance"], ["x_next", "A", "B"], {"cse": True})
+
+        w = config.weights
+        self.Q = w.state_diagonal()
+        self.R = np.full(self.nu, w.input)
+        self.P = self._terminal_weight()
+
+    # ------------------------------------------------------------------ cost pieces
+    def hover_state(self, position: np.ndarray | None = None, yaw: float = 0.0) -> np.ndarray:
+        """Euler state (12,) at rest, level, at ``position`` [m] (E) and ``yaw`` [rad]."""
+        x = np.zeros(self.nx)
+        if position is not None:
+            x[0:3] = position
+        x[5] = yaw
+        return x
+
+    def _terminal_weight(self) -> np.ndarray:
+        w = self.config.weights
+        Qm = np.diag(self.Q)
+        if w.terminal == "scaled":
+            return Qm * w.terminal_scale
+        xh = self.hover_state()
+        _, A, B = (np.array(v) for v in self.stage_linearization(xh, self.u_hover_n, np.zeros(3), np.zeros(6)))
+        B[:, ~self.working_rotors] = 0.0  # a failed rotor's column (d sqrt(u)/du at u = 0) is not authority
+        try:
+            P = scipy.linalg.solve_discrete_are(A, B, Qm, np.diag(self.R))
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise InputError(f"MPCWeights.terminal='dare': the discrete Riccati equation of airframe "
+                             f"{self.airframe.name!r} has no stabilising solution ({exc}); use terminal='scaled'"
+                             ) from exc
+        return 0.5 * (P + P.T)
+
+    def cost(self, X: np.ndarray, U: np.ndarray, refs: np.ndarray, u_ref: np.ndarray) -> float:
+        """Cost of a plan: X (N+1, 12), U (N, n) normalised, refs (N+1, 12), u_ref (N, n) normalised."""
+        e = X - refs
+        du = U - u_ref
+        stage = float(np.sum(e[:-1] ** 2 * self.Q) + np.sum(du**2 * self.R))
+        return stage + float(e[-1] @ self.P @ e[-1])
+
+    # ------------------------------------------------------------------ references
+    def reference_trajectory(self, reference: object, t0: float) -> tuple[np.ndarray, np.ndarray]:
+        """The reference at t0 + k dt, k = 0..N: Euler states (N+1, 12) and accelerations in E (N+1, 3)."""
+        return sample_reference(reference, t0 + self.dt * np.arange(self.N + 1))
+
+    def rollout(self, x0: np.ndarray, U: np.ndarray, wind: np.ndarray | None = None,
+                disturbance: np.ndarray | None = None) -> np.ndarray:
+        """Nonlinear prediction (N+1, 12) from x0 (12,) under normalised inputs U (N, n)."""
+        wind = np.zeros(3) if wind is None else np.asarray(wind, dtype=float)
+        dist = np.zeros(6) if disturbance is None else np.asarray(disturbance, dtype=float)
+        X = np.empty((U.shape[0] + 1, self.nx))
+        X[0] = x0
+        for k in range(U.shape[0]):
+            X[k + 1] = np.array(self.step(X[k], U[k], wind, dist)).ravel()
+        return X
+
+
+def sample_reference(reference: object, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reference Euler states (M, 12) and accelerations in E (M, 3) [m/s^2] at ``times`` (M,).
+
+    ``reference.sample(t)`` must return position, velocity, acceleration, euler and euler_rate arrays (M, 3)
+    (:class:`mrctrl.references.ReferenceSample`); the body rates are ``T(eta)^-1 eta_dot``; the yaw is
+    unwrapped to a continuous branch.
+    """
+    sample = reference.sample(np.asarray(times, dtype=float))  # type: ignore[attr-defined]
+    pos = np.asarray(sample.position, dtype=float).reshape(-1, 3)
+    vel = np.asarray(sample.velocity, dtype=float).reshape(-1, 3)
+    eul = np.asarray(sample.euler, dtype=float).reshape(-1, 3).copy()
+    eul_rate = np.asarray(sample.euler_rate, dtype=float).reshape(-1, 3)
+    if eul.shape[0] > 1:
+        eul[:, 2] = np.unwrap(eul[:, 2])
+    rates = body_rates_from_euler_rates(eul, eul_rate)
+    out = np.empty((pos.shape[0], N_EULER_STATES))
+    out[:, 0:3] = pos
+    out[:, EULER] = eul
+    out[:, 6:9] = vel
+    out[:, 9:12] = rates
+    acc = np.asarray(sample.acceleration, dtype=float).reshape(-1, 3)
+    return out, acc
+
+
+def body_rates_from_euler_rates(euler: np.ndarray, euler_rate: np.ndarray) -> np.ndarray:
+    """omega^B = T(eta)^-1 eta_dot for stacked ZYX angles (M, 3) [rad] and their rates (M, 3) [rad/s].
+
+    Closed form of the inverse of :func:`mrctrl.conventions.euler_rate_matrix`:
+    p = phi_dot - sin(theta) psi_dot, q = cos(phi) theta_dot + sin(phi) cos(theta) psi_dot,
+    r = -sin(phi) theta_dot + cos(phi) cos(theta) psi_dot.
+    """
+    phi, theta = euler[:, 0], euler[:, 1]
+    dphi, dtheta, dpsi = euler_rate[:, 0], euler_rate[:, 1], euler_rate[:, 2]
+    sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    return np.stack([dphi - st * dpsi, cf * dtheta + sf * ct * dpsi, -sf * dtheta + cf * ct * dpsi], axis=1)

@@ -1,0 +1,203 @@
+"""Result of one MPC step (:class:`MPCResult`), its status (:class:`MPCStatus`) and the mapping from each
+solver's own return status.
+
+Status mapping (solver return status -> :class:`MPCStatus`; only SUCCESS and ACCEPTABLE use the new plan,
+every other status applies the fallback command and says so in ``MPCResult.fallback``)
+
+=========================================== ============== ============== ==========================
+solver return status                        IPOPT          sqpmethod      fatrop (integer flag)
+=========================================== ============== ============== ==========================
+Solve_Succeeded / fatrop 0                  SUCCESS        SUCCESS        SUCCESS
+Solved_To_Acceptable_Level                  ACCEPTABLE     -              -
+Feasible_Point_Found                        ACCEPTABLE     -              -
+Maximum_Iterations_Exceeded / fatrop 1      MAX_ITERATIONS MAX_ITERATIONS MAX_ITERATIONS
+Maximum_CpuTime/WallTime_Exceeded           TIME_LIMIT     -              -
+Infeasible_Problem_Detected                 INFEASIBLE     INFEASIBLE     -
+Restoration_Failed                          INFEASIBLE     -              -
+Invalid_Number_Detected, Diverging_Iterates NUMERICAL_ERR. NUMERICAL_ERR. -
+Search_Direction_Becomes_Too_Small          SOLVER_FAILED  SOLVER_FAILED  -
+fatrop -1 (exception inside the solver)     -              -              SOLVER_FAILED
+anything else                               by CasADi's ``unified_return_status``: SOLVER_RET_SUCCESS ->
+                                            SUCCESS, SOLVER_RET_LIMITED -> MAX_ITERATIONS,
+                                            SOLVER_RET_NAN -> NUMERICAL_ERROR, SOLVER_RET_INFEASIBLE ->
+                                            INFEASIBLE, otherwise SOLVER_FAILED
+an exception raised by the solver call      SOLVER_FAILED  SOLVER_FAILED  SOLVER_FAILED
+=========================================== ============== ============== ==========================
+
+The real-time iteration (solver ``"fast"``) solves one dense QP per step with DAQP; its exit flags map as
+1, 2 (optimal, soft optimal) -> SUCCESS; -1 (primal infeasible) -> INFEASIBLE; -4 (iteration limit) ->
+MAX_ITERATIONS; -2, -3, -5, -6 (cycling, unbounded, non-convex, overdetermined working set) ->
+SOLVER_FAILED. Whatever the solver, a non-finite plan is NUMERICAL_ERROR, and checks made before any
+solver runs give INVALID_STATE (non-finite measured state) and INVALID_REFERENCE (non-finite reference).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mrctrl.errors import SolverError
+
+
+class MPCStatus(enum.Enum):
+    """Outcome of one MPC step (see the module docstring for the mapping from solver statuses)."""
+
+    SUCCESS = "success"
+    ACCEPTABLE = "acceptable"
+    MAX_ITERATIONS = "max_iterations"
+    TIME_LIMIT = "time_limit"
+    INFEASIBLE = "infeasible"
+    NUMERICAL_ERROR = "numerical_error"
+    SOLVER_FAILED = "solver_failed"
+    INVALID_STATE = "invalid_state"
+    INVALID_REFERENCE = "invalid_reference"
+
+    @property
+    def usable(self) -> bool:
+        """Whether the solver's plan is applied (otherwise the fallback command is)."""
+        return self in (MPCStatus.SUCCESS, MPCStatus.ACCEPTABLE)
+
+
+class FallbackSource(enum.Enum):
+    """Where the applied command came from."""
+
+    NONE = "none"  # the new plan
+    PREVIOUS_PLAN = "previous_plan"  # the last usable plan, shifted to the current time
+    HOVER = "hover"  # the hover trim (no usable plan covers the current time)
+
+
+_IPOPT: dict[str, MPCStatus] = {
+    "Solve_Succeeded": MPCStatus.SUCCESS,
+    "Solved_To_Acceptable_Level": MPCStatus.ACCEPTABLE,
+    "Feasible_Point_Found": MPCStatus.ACCEPTABLE,
+    "Maximum_Iterations_Exceeded": MPCStatus.MAX_ITERATIONS,
+    "Maximum_CpuTime_Exceeded": MPCStatus.TIME_LIMIT,
+    "Maximum_WallTime_Exceeded": MPCStatus.TIME_LIMIT,
+    "Infeasible_Problem_Detected": MPCStatus.INFEASIBLE,
+    "Restoration_Failed": MPCStatus.INFEASIBLE,
+    "Invalid_Number_Detected": MPCStatus.NUMERICAL_ERROR,
+    "Diverging_Iterates": MPCStatus.NUMERICAL_ERROR,
+    "Search_Direction_Becomes_Too_Small": MPCStatus.SOLVER_FAILED,
+}
+
+_SQPMETHOD: dict[str, MPCStatus] = {
+    "Solve_Succeeded": MPCStatus.SUCCESS,
+    "Maximum_Iterations_Exceeded": MPCStatus.MAX_ITERATIONS,
+    "Infeasible_Problem_Detected": MPCStatus.INFEASIBLE,
+    "Invalid_Number_Detected": MPCStatus.NUMERICAL_ERROR,
+    "Search_Direction_Becomes_Too_Small": MPCStatus.SOLVER_FAILED,
+}
+
+_FATROP: dict[str, MPCStatus] = {
+    "0": MPCStatus.SUCCESS,
+    "1": MPCStatus.MAX_ITERATIONS,
+    "-1": MPCStatus.SOLVER_FAILED,
+}
+
+_UNIFIED: dict[str, MPCStatus] = {
+    "SOLVER_RET_SUCCESS": MPCStatus.SUCCESS,
+    "SOLVER_RET_LIMITED": MPCStatus.MAX_ITERATIONS,
+    "SOLVER_RET_NAN": MPCStatus.NUMERICAL_ERROR,
+    "SOLVER_RET_INFEASIBLE": MPCStatus.INFEASIBLE,
+}
+
+_TABLES: dict[str, dict[str, MPCStatus]] = {"ipopt": _IPOPT, "sqpmethod": _SQPMETHOD, "fatrop": _FATROP}
+
+DAQP_EXITFLAGS: dict[int, MPCStatus] = {
+    1: MPCStatus.SUCCESS,
+    2: MPCStatus.SUCCESS,
+    -1: MPCStatus.INFEASIBLE,
+    -2: MPCStatus.SOLVER_FAILED,
+    -3: MPCStatus.SOLVER_FAILED,
+    -4: MPCStatus.MAX_ITERATIONS,
+    -5: MPCStatus.SOLVER_FAILED,
+    -6: MPCStatus.SOLVER_FAILED,
+}
+
+
+def map_solver_status(plugin: str, return_status: object, unified_status: str | None = None) -> MPCStatus:
+    """Map a CasADi nlpsol plugin's ``stats()['return_status']`` to :class:`MPCStatus` (table above).
+
+    ``plugin`` is ``"ipopt"``, ``"sqpmethod"`` or ``"fatrop"``; a status the plugin table does not list is
+    mapped through CasADi's ``stats()['unified_return_status']`` when given, else to SOLVER_FAILED.
+    """
+    table = _TABLES.get(plugin, {})
+    status = str(return_status)
+    if status in table:
+        return table[status]
+    if unified_status is not None and str(unified_status) in _UNIFIED:
+        return _UNIFIED[str(unified_status)]
+    return MPCStatus.SOLVER_FAILED
+
+
+def map_daqp_exitflag(exitflag: int) -> MPCStatus:
+    """Map a DAQP exit flag to :class:`MPCStatus`."""
+    return DAQP_EXITFLAGS.get(int(exitflag), MPCStatus.SOLVER_FAILED)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class MPCResult:
+    """One MPC step. ``omega_squared`` is always finite and within the rotor limits.
+
+    Attributes
+        omega_squared: (n,) rotor command u = omega^2 [rad^2/s^2] to apply now.
+        status: :class:`MPCStatus` of this step.
+        fallback: True when ``omega_squared`` is not the new plan's first input.
+        fallback_source: where the command came from (:class:`FallbackSource`).
+        t: time of the step [s].
+        predicted_times: (N+1,) absolute times of the predicted states [s].
+        predicted_states: (N+1, 12) predicted Euler states (``mrctrl.conventions`` order) of the applied plan
+            (the new plan, or the shifted previous one on fallback; the hover state when there is none).
+        predicted_inputs: (N, n) predicted inputs omega^2 [rad^2/s^2] of the applied plan.
+        iterations: solver iterations (SQP iterations / QP solves for ``"fast"``).
+        solve_time: wall time of the whole step [s] (measurement checks, warm start, solver, fallback).
+        solver_time: wall time spent inside the solver call(s) [s].
+        cost: optimal cost of the new plan (NaN when the solver failed).
+        solver: the solver name.
+        raw_status: the solver's own return status (string or exit flag).
+        message: a human-readable account of the step.
+        disturbance: (6,) disturbance parameter used in the prediction [N (E), N m (B)].
+    """
+
+    omega_squared: np.ndarray
+    status: MPCStatus
+    fallback: bool
+    fallback_source: FallbackSource
+    t: float
+    predicted_times: np.ndarray
+    predicted_states: np.ndarray
+    predicted_inputs: np.ndarray
+    iterations: int
+    solve_time: float
+    solver_time: float
+    cost: float
+    solver: str
+    raw_status: str
+    message: str
+    disturbance: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+    def __post_init__(self) -> None:
+        for name in ("omega_squared", "predicted_times", "predicted_states", "predicted_inputs", "disturbance"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        if not np.all(np.isfinite(self.omega_squared)):
+            raise ValueError(f"MPCResult.omega_squared must be finite, got {self.omega_squared.tolist()}")
+
+    @property
+    def success(self) -> bool:
+        """True when the new plan was applied."""
+        return self.status.usable and not self.fallback
+
+    def raise_for_status(self) -> MPCResult:
+        """Raise :class:`~mrctrl.errors.SolverError` unless the step succeeded; returns self otherwise."""
+        if not self.success:
+            raise SolverError(f"MPC step at t={self.t:.4g} s failed: {self.status.value} ({self.raw_status}); "
+                              f"{self.message}")
+        return self

@@ -1,0 +1,174 @@
+"""Closed-loop tracking: the stated bounds under gusts and turbulence, full pose (tilted vs flat), metrics
+recomputed independently from the written data, the ``track`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from controllers.mpc.cli import add_subparser
+from controllers.tracking import (
+    METRIC_UNITS,
+    TrackingScenario,
+    compute_metrics,
+    run_scenario,
+    saturation_mask,
+    write_outputs,
+)
+from mrctrl import airframes
+from mrctrl.errors import InputError
+from mrctrl.simulation import ExitStatus, SimulationResult
+
+FLAT = airframes.default()
+TILTED = airframes.default(tilt_deg=20, scheme="tangential")
+REQUIRED_KEYS = {"position_rmse", "attitude_rmse", "max_position_error", "solve_time_median", "solve_time_p95",
+                 "solve_time_max", "fallbacks", "deadline_misses"}
+
+
+def test_hover_holds_within_3_cm_under_a_one_minus_cosine_gust():
+    """Stated bound: a 4 m/s, 2 s 1-cos gust along +X moves the hovering flat hexarotor < 3 cm (MPC);
+    the tilted one, which resists it without banking, < 1 cm."""
+    flat = run_scenario(TrackingScenario(trajectory="hover", gust="1cos:4,2,1", duration=6.0)).metrics
+    tilted = run_scenario(TrackingScenario(trajectory="hover", gust="1cos:4,2,1", duration=6.0,
+                                           airframe=TILTED)).metrics
+    no_obs = run_scenario(TrackingScenario(trajectory="hover", gust="1cos:4,2,1", duration=6.0,
+                                           observer=False)).metrics
+    assert flat.completed and flat.fallbacks == 0
+    assert flat.max_position_error < 0.03 and tilted.max_position_error < 0.01
+    assert no_obs.max_position_error > 1.5 * flat.max_position_error  # the observer helps during the gust
+    assert flat.max_position_error > 0.005  # the gust is felt: the bound is not vacuous
+
+
+def test_figure_eight_is_tracked_under_moderate_dryden_turbulence():
+    m = run_scenario(TrackingScenario(trajectory="figure8", gust="dryden:moderate", seed=3, duration=12.0)).metrics
+    assert m.completed and m.fallbacks == 0 and m.control_steps == 600
+    assert m.position_rmse < 0.05 and m.max_position_error < 0.15
+    assert m.attitude_rmse < np.radians(10.0)
+
+
+def test_tilted_hexarotor_flies_the_lateral_manoeuvre_level_and_the_flat_one_cannot():
+    kw = dict(trajectory="lateral", reference_options=(("distance", 1.5), ("duration", 2.5)), duration=5.5)
+    tilted = run_scenario(TrackingScenario(airframe=TILTED, **kw)).metrics
+    flat = run_scenario(TrackingScenario(airframe=FLAT, **kw)).metrics
+    assert tilted.position_rmse < 0.01 and tilted.max_attitude_error < np.radians(0.5)
+    # the flat one has to bank (peak acceleration 1.4 m/s^2 -> about 8 deg): the level pose is lost
+    assert flat.max_attitude_error > np.radians(5.0)
+    assert flat.attitude_rmse > 20 * tilted.attitude_rmse
+
+
+def test_metrics_json_has_the_keys_and_matches_an_independent_recomputation(tmp_path):
+    result = run_scenario(TrackingScenario(trajectory="step", gust="steady:1,0,0", duration=2.0, controller="lqr"))
+    paths = write_outputs(result, tmp_path)
+    metrics = json.loads(paths["metrics"].read_text())
+    assert REQUIRED_KEYS <= set(metrics) and set(metrics["units"]) <= set(METRIC_UNITS)
+    assert metrics["scenario"]["controller"] == "lqr" and metrics["scenario"]["gust"] == "steady:1,0,0"
+    d = np.load(paths["npz"])
+    pos = np.column_stack([d["x"], d["y"], d["z"]])
+    ref = np.column_stack([d["ref_x"], d["ref_y"], d["ref_z"]])
+    err = np.linalg.norm(pos - ref, axis=1)
+    assert metrics["position_rmse"] == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-9)
+    assert metrics["max_position_error"] == pytest.approx(err.max(), rel=1e-9)
+    # attitude error with scipy's rotations (scalar-last quaternions, intrinsic ZYX) - not our conventions code
+    actual = Rotation.from_quat(np.column_stack([d["qx"], d["qy"], d["qz"], d["qw"]]))
+    wanted = Rotation.from_euler("ZYX", np.column_stack([d["ref_yaw"], d["ref_pitch"], d["ref_roll"]]))
+    angle = (wanted.inv() * actual).magnitude()
+    assert metrics["attitude_rmse"] == pytest.approx(np.sqrt(np.mean(angle**2)), rel=1e-6, abs=1e-9)
+    assert metrics["max_attitude_error"] == pytest.approx(angle.max(), rel=1e-6, abs=1e-9)
+    solve = d["control_solve_time"]
+    assert metrics["solve_time_median"] == pytest.approx(np.median(solve), rel=1e-12)
+    assert metrics["solve_time_p95"] == pytest.approx(np.percentile(solve, 95), rel=1e-12)
+    assert metrics["solve_time_max"] == pytest.approx(solve.max(), rel=1e-12)
+    assert metrics["deadline_misses"] == int(np.sum(solve > 0.01))
+    assert metrics["fallbacks"] == int(d["control_fallback"].sum())
+    assert metrics["control_steps"] == solve.size == 200
+    for name in ("position", "errors", "attitude", "rotors", "wind", "solve_time"):
+        assert paths[name].stat().st_size > 1000
+
+
+def _fake_run(omega_squared, log, t=None):
+    n = omega_squared.shape[0]
+    t = np.arange(n) * 0.01 if t is None else t
+    states = np.zeros((n, 13))
+    states[:, 3] = 1.0
+    return SimulationResult(t=t, states=states, omega_squared=omega_squared, wind=np.zeros((n, 3)),
+                            status=ExitStatus.COMPLETED, message="", airframe=FLAT, method="rk4", wall_time=0.0,
+                            controller_log=log)
+
+
+def test_saturation_time_deadline_misses_and_fallbacks_on_synthetic_data():
+    lo, hi = FLAT.rotor_limits()
+    u = np.full((11, 6), 0.5 * hi[0])
+    u[2, 0] = hi[0]  # one rotor at the top for one interval
+    u[5:8, 3] = lo[3]  # one at the bottom for three
+    log = [{"t": 0.0, "solve_time": 0.005}, {"t": 0.02, "solve_time": 0.03, "fallback": True},
+           {"t": 0.04, "solve_time": 0.021}, {"t": 0.06, "solve_time": 0.001}]
+    sim = _fake_run(u, log)
+    m, pos_err, att_err, solve = compute_metrics(sim, np.zeros((11, 3)), np.zeros((11, 3)), 0.02)
+    np.testing.assert_array_equal(saturation_mask(u, FLAT), [False, False, True, False, False, True, True, True,
+                                                             False, False, False])
+    assert m.saturation_time == pytest.approx(0.04) and m.saturation_fraction == pytest.approx(0.4)
+    assert m.deadline_misses == 2 and m.deadline_miss_fraction == pytest.approx(0.5)
+    assert m.fallbacks == 1 and m.solve_time_max == pytest.approx(0.03)
+    assert m.position_rmse == 0.0 and m.attitude_rmse == pytest.approx(0.0, abs=1e-7)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(trajectory="spiral"), r"trajectory must be one of .*figure8.*got 'spiral'"),
+        (dict(controller="pid"), r"controller must be one of \('mpc', 'lqr'\), got 'pid'"),
+        (dict(gust="breeze:3"), r"breeze"),
+        (dict(duration=-1.0), r"duration must be > 0 s or None"),
+        (dict(seed=-2), r"seed must be an integer >= 0"),
+        (dict(solver="knitro"), r"solver must be one of"),
+    ],
+)
+def test_scenario_validation(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        TrackingScenario(**kwargs)
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog="mrctrl")
+    add_subparser(parser.add_subparsers(dest="command"))
+    return parser
+
+
+def test_track_command_line_writes_metrics(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = _parser().parse_args(["track", "--trajectory", "figure8", "--gust", "dryden:light+1cos:2,1,0.5",
+                                 "--seed", "1", "--duration", "1.5", "--tilt", "20", "--scheme", "tangential",
+                                 "--quiet", "--out", str(out)])
+    assert args.func(args) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert REQUIRED_KEYS <= set(metrics)
+    assert metrics["scenario"]["tilt_deg"] == 20 and metrics["scenario"]["scheme"] == "tangential"
+    assert metrics["scenario"]["solver"] == "fast" and metrics["control_steps"] == 75
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["position_rmse"] == metrics["position_rmse"]
+    for name in ("data.csv", "data.npz", "controller_log.csv", "position.png", "solve_time.png"):
+        assert (out / name).exists()
+
+
+def test_track_command_line_options():
+    args = _parser().parse_args(["track", "--trajectory", "hover", "--controller", "lqr", "--no-observer",
+                                 "--period", "0.005", "--out", "x"])
+    from controllers.mpc.cli import scenario_from_args
+
+    s = scenario_from_args(args)
+    assert s.controller == "lqr" and not s.observer and s.lqr_period == 0.005 and s.gust == "none"
+    with pytest.raises(SystemExit):
+        _parser().parse_args(["track", "--trajectory", "hover", "--solver", "knitro", "--out", "x"])
+
+
+def test_flat_hexarotor_with_a_failed_rotor_still_hovers_through_a_gust():
+    """Motor 1 out: the trim stops motor 2 as well; the MPC may stop it too (idle bound capped at the trim)
+    and its QP stays well conditioned (Jacobians floored at 5 % speed)."""
+    af = FLAT.with_failed_rotors([0])
+    m = run_scenario(TrackingScenario(trajectory="hover", gust="1cos:2,1,1", airframe=af, duration=5.0)).metrics
+    assert m.completed and m.fallbacks == 0
+    assert m.max_position_error < 0.03 and m.max_attitude_error < np.radians(5.0)
