@@ -8,7 +8,7 @@ omega^2 within the rotor limits (idle speed 10 %); closed loop at 50 Hz (control
 1 kHz plant in moderate Dryden turbulence (the same seeded realisation for every solver), each controller
 with the disturbance observer feeding its disturbance parameter, same initial state.
 
-    python bench/bench_mpc.py [--duration 12] [--solvers fast,ipopt,sqp,fatrop,do-mpc] [--readme bench/README_mpc.md]
+    python bench/bench_mpc.py [--duration 12] [--solvers fast,ipopt,sqp,fatrop,do-mpc] [--readme FILE]
 
 do-mpc is the optional ``bench`` extra (``pip install do-mpc``); it is skipped, and says so, when absent.
 """
@@ -224,7 +224,7 @@ warm start, solver, result). {env}.
   time-varying parameters.
 
 The machine is shared and noisy (absolute times move by 30 % between runs); compare ratios within one run.
-Run `python bench/bench_mpc.py --readme bench/README_mpc.md` to regenerate.
+Run `python bench/bench_mpc.py --readme FILE` to regenerate this fragment.
 """
 
 if __name__ == "__main__":
