@@ -36,10 +36,10 @@ from mrctrl.airframe import Airframe
 from mrctrl.conventions import GRAVITY, N_EULER_STATES, N_QUATERNION_STATES, quaternion_state_to_euler_state
 from mrctrl.errors import InputError
 from mrctrl.model import build_model
+from mrctrl.references import Hover
 from mrctrl.trim import hover_trim
 
 from .allocation import QPAllocator
-from .mpc.nmpc import HoldReference
 from .mpc.observer import DisturbanceObserver, ObserverConfig
 from .mpc.ocp import sample_reference
 from .mpc.target import TargetGenerator
@@ -145,7 +145,7 @@ class LQRController:
         self.weights = LQRWeights() if weights is None else weights
         if not isinstance(self.weights, LQRWeights):
             raise InputError(f"weights must be an LQRWeights, got {type(self.weights).__name__}")
-        self.reference = HoldReference() if reference is None else reference
+        self.reference = Hover() if reference is None else reference
         if not callable(getattr(self.reference, "sample", None)):
             raise InputError(f"reference must have a sample(t) method, got {type(self.reference).__name__}")
         self.allocator = default_allocator(airframe) if allocator is None else allocator

@@ -24,22 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from .airframe_io import add_airframe_arguments, airframe_from_args
 from .errors import MrctrlError
-
-
-def add_airframe_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--airframe", default=None, help="preset name (default, hexa_x, hexa_plus, quad_x, quad_plus, "
-                                                    "octo_x) or an airframe .toml file; default: the paper's Hexa X")
-    p.add_argument("--tilt", type=float, default=None, help="tilt angle gamma [deg]")
-    p.add_argument("--scheme", choices=("radial", "tangential"), default=None, help="tilt scheme")
-    p.add_argument("--configuration", choices=("inward", "outward"), default=None,
-                   help="radial tilt: CR of eq. 11 (inward, default) or eq. 10 (outward)")
-
-
-def airframe_from_args(args: argparse.Namespace):
-    from .airframe_io import resolve_airframe
-
-    return resolve_airframe(args.airframe, args.tilt, args.scheme, getattr(args, "configuration", None))
 
 
 def info_dict(af) -> dict[str, Any]:

@@ -28,34 +28,12 @@ import numpy as np
 
 from .conventions import euler_to_quaternion
 from .errors import InputError
-
+from .validation import finite as _finite
+from .validation import positive as _positive
+from .validation import vector3 as _vector3
 
 # ----------------------------------------------------------------------------------------- helpers
-def _finite(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a number, got {value!r}") from exc
-    if not math.isfinite(v):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return v
 
-
-def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
-    v = _finite(name, value)
-    if v < 0 or (v == 0 and not allow_zero):
-        raise InputError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
-    return v
-
-
-def _vector3(name: str, value: Any) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be 3 numbers, got {value!r}") from exc
-    if arr.size != 3 or not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} must be 3 finite numbers, got {value!r}")
-    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _times(t: Any) -> np.ndarray:

@@ -58,6 +58,9 @@ from scipy.special import gammainc
 
 from .errors import InputError
 from .protocols import WindField
+from .validation import finite as _finite
+from .validation import positive as _positive
+from .validation import vector3 as _vector3
 
 FOOT: float = 0.3048
 """One foot [m]."""
@@ -84,33 +87,7 @@ _SQRT3 = math.sqrt(3.0)
 
 
 # ----------------------------------------------------------------------------------------- helpers
-def _finite(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a number, got {value!r}") from exc
-    if not math.isfinite(v):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return v
 
-
-def _positive(name: str, value: Any) -> float:
-    v = _finite(name, value)
-    if v <= 0:
-        raise InputError(f"{name} must be > 0, got {value!r}")
-    return v
-
-
-def _vector3(name: str, value: Any) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be 3 numbers, got {value!r}") from exc
-    if arr.size != 3:
-        raise InputError(f"{name} must have 3 components, got {arr.size} ({value!r})")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _time_grid(t: Any) -> np.ndarray:

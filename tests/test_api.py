@@ -13,7 +13,7 @@ from mrctrl.model import build_model
 
 CORE_MODULES = ["mrctrl.airframe", "mrctrl.airframes", "mrctrl.airframe_io", "mrctrl.geometry", "mrctrl.model",
                 "mrctrl.simulation", "mrctrl.trim", "mrctrl.conventions", "mrctrl.protocols", "mrctrl.codegen",
-                "mrctrl.scenarios", "mrctrl.errors", "mrctrl.wind", "mrctrl.references"]
+                "mrctrl.scenarios", "mrctrl.errors", "mrctrl.wind", "mrctrl.references", "mrctrl.validation"]
 
 
 def test_public_api_is_documented():

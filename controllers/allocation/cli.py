@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from mrctrl.airframe_io import add_airframe_arguments, airframe_from_args
 from mrctrl.conventions import WRENCH_LABELS, WRENCH_UNITS
 from mrctrl.errors import InputError
 
@@ -62,12 +63,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--wrench", required=True, help="Fx,Fy,Fz,tau_x,tau_y,tau_z in B [N, N m]; "
                                                    "use --wrench=... if Fx is negative")
-    p.add_argument("--airframe", default=None, help="preset name (default, hexa_x, hexa_plus, quad_x, quad_plus, "
-                                                    "octo_x) or an airframe .toml file; default: the paper's Hexa X")
-    p.add_argument("--tilt", type=float, default=None, help="tilt angle gamma [deg]")
-    p.add_argument("--scheme", choices=("radial", "tangential"), default=None, help="tilt scheme")
-    p.add_argument("--configuration", choices=("inward", "outward"), default=None,
-                   help="radial tilt: CR of eq. 11 (inward, default) or eq. 10 (outward)")
+    add_airframe_arguments(p)
     p.add_argument("--failed", default=None, help="failed motors, 1-based PX4 numbers, e.g. 3 or 3,4")
     p.add_argument("--method", choices=METHODS, default="qp",
                    help="qp (default), inverse (eq. 17), pinv (pseudo-inverse + clip), px4 (sequential "
@@ -82,13 +78,11 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``mrctrl allocate``; errors are raised as mrctrl exceptions (the CLI prints them)."""
-    from mrctrl.airframe_io import resolve_airframe
-
     from .baselines import baseline
     from .qp import QPAllocator
 
     wrench = parse_wrench(args.wrench)
-    airframe = resolve_airframe(args.airframe, args.tilt, args.scheme, getattr(args, "configuration", None))
+    airframe = airframe_from_args(args)
     failed = parse_motor_numbers(args.failed, airframe.n_rotors)
     if failed:
         airframe = airframe.with_failed_rotors(failed)

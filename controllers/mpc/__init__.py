@@ -23,12 +23,12 @@ Modules: :mod:`.config` (MPCConfig, MPCWeights), :mod:`.ocp` (the problem, predi
 """
 
 from .config import SOLVER_NAMES, MPCConfig, MPCWeights
-from .nmpc import NMPC, HoldReference
+from .nmpc import NMPC
 from .observer import DisturbanceObserver, ObserverConfig
 from .results import FallbackSource, MPCResult, MPCStatus, map_daqp_exitflag, map_solver_status
 from .solvers import available_solvers
 
 __all__ = [
-    "NMPC", "HoldReference", "MPCConfig", "MPCWeights", "SOLVER_NAMES", "MPCResult", "MPCStatus", "FallbackSource",
+    "NMPC", "MPCConfig", "MPCWeights", "SOLVER_NAMES", "MPCResult", "MPCStatus", "FallbackSource",
     "map_solver_status", "map_daqp_exitflag", "DisturbanceObserver", "ObserverConfig", "available_solvers",
 ]

@@ -16,7 +16,7 @@ import argparse
 import json
 from typing import Any
 
-from mrctrl.airframe_io import resolve_airframe
+from mrctrl.airframe_io import add_airframe_arguments, airframe_from_args
 from mrctrl.wind import SPEC_FORMS
 
 from ..tracking import CONTROLLERS, TRAJECTORIES, TrackingScenario, run_scenario, write_outputs
@@ -35,10 +35,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=CONTROLLERS, default="mpc", help="controller (default mpc)")
     p.add_argument("--solver", choices=SOLVER_NAMES, default="fast",
                    help="MPC solver: fast (real-time iteration, default), ipopt (warm-started IPOPT), sqp, fatrop")
-    p.add_argument("--airframe", default=None, help="preset name or airframe .toml file (default: the paper's "
-                                                    "Hexa X)")
-    p.add_argument("--tilt", type=float, default=None, help="rotor tilt angle gamma [deg]")
-    p.add_argument("--scheme", choices=("radial", "tangential"), default=None, help="tilt scheme")
+    add_airframe_arguments(p)
     p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the trajectory's)")
     p.add_argument("--period", type=float, default=None,
                    help="control period [s] (default 0.02 for mpc, 0.01 for lqr)")
@@ -54,7 +51,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def scenario_from_args(args: argparse.Namespace) -> TrackingScenario:
     """The :class:`~controllers.tracking.TrackingScenario` described by parsed ``track`` arguments."""
-    airframe = resolve_airframe(args.airframe, args.tilt, args.scheme)
+    airframe = airframe_from_args(args)
     kw: dict[str, Any] = {}
     if args.period is not None:
         kw["mpc_period" if args.controller == "mpc" else "lqr_period"] = args.period

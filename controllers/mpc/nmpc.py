@@ -28,6 +28,7 @@ import numpy as np
 from mrctrl.airframe import Airframe
 from mrctrl.conventions import N_EULER_STATES, N_QUATERNION_STATES, quaternion_state_to_euler_state
 from mrctrl.errors import InputError, SolverError
+from mrctrl.references import Hover
 
 from .backend import BackendSolution, SolveInputs
 from .config import MPCConfig, MPCWeights
@@ -36,32 +37,6 @@ from .ocp import TrackingOCP
 from .results import FallbackSource, MPCResult, MPCStatus
 from .solvers import make_backend
 from .target import TargetGenerator
-
-
-@dataclass(frozen=True)
-class _ReferenceSample:
-    t: np.ndarray
-    position: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    euler: np.ndarray
-    euler_rate: np.ndarray
-
-
-class HoldReference:
-    """Hold a fixed position [m] (E) and yaw [rad], level, at rest: the NMPC's default reference."""
-
-    def __init__(self, position: Any = (0.0, 0.0, 0.0), yaw: float = 0.0) -> None:
-        self.position = np.asarray(position, dtype=float).reshape(3)
-        self.yaw = float(yaw)
-
-    def sample(self, t: Any) -> _ReferenceSample:
-        """Samples at times t (N,) [s]: the fixed position, zero velocity/acceleration, level at ``yaw``."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        zeros = np.zeros((t.size, 3))
-        euler = zeros.copy()
-        euler[:, 2] = self.yaw
-        return _ReferenceSample(t, np.tile(self.position, (t.size, 1)), zeros, zeros, euler, zeros)
 
 
 @dataclass
@@ -186,7 +161,7 @@ class NMPC:
     @reference.setter
     def reference(self, reference: Any) -> None:
         if reference is None:
-            reference = HoldReference()
+            reference = Hover()
         if not callable(getattr(reference, "sample", None)):
             raise InputError(f"reference must have a sample(t) method, got {type(reference).__name__}")
         self._reference = reference
