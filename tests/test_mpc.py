@@ -3,6 +3,7 @@ fallbacks under injected failures, the Controller protocol."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -230,6 +231,24 @@ def test_solver_exception_is_caught_and_reported(monkeypatch):
     monkeypatch.setattr(mpc._backend, "solve", explode)
     r = mpc.solve(0.0, X_OFF)
     assert r.status is MPCStatus.SOLVER_FAILED and r.fallback and "boom" in r.message
+
+
+def test_non_finite_solution_reported_as_success_never_reaches_the_rotors(monkeypatch):
+    mpc = NMPC(AF, reference=STEP)
+    good = mpc.solve(0.0, X_OFF)
+    real_solve = mpc._backend.solve
+
+    def poisoned(inputs):
+        sol = real_solve(inputs)
+        U = np.array(sol.U, dtype=float)
+        U[0, 0] = np.nan
+        return dataclasses.replace(sol, U=U)
+
+    monkeypatch.setattr(mpc._backend, "solve", poisoned)
+    r = mpc.solve(0.05, X_OFF)
+    assert good.status.usable
+    assert r.status is MPCStatus.SOLVER_FAILED and r.fallback and "non-finite" in r.message
+    assert np.all(np.isfinite(r.omega_squared))
 
 
 def test_raise_on_failure_raises_solver_error():

@@ -262,6 +262,10 @@ class NMPC:
                                   time.perf_counter() - start, f"{type(exc).__name__}: {exc}")
         if not sol.status.usable:
             return self._fail(t, start, x0, sol.status, sol.raw_status, sol.message, d, sol)
+        if not (np.all(np.isfinite(sol.U)) and np.all(np.isfinite(sol.X))):
+            # a backend must never hand a NaN to the rotors, whatever status it reported
+            return self._fail(t, start, x0, MPCStatus.SOLVER_FAILED, sol.raw_status,
+                              "solver returned a non-finite solution", d, sol)
         U = np.clip(sol.U, ocp.bounds.u_lower, ocp.bounds.u_upper)
         self._plan = _Plan(t, np.array(sol.X), U)
         command = np.clip(U[0] * ocp.u_scale, self._lower, self._upper)
