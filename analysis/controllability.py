@@ -83,6 +83,7 @@ class RotorFailure:
     hover_rpm: tuple[float, ...]
 
     def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (infinite or NaN values as None)."""
         return {
             "rotor": self.rotor,
             "status": self.status.value,

@@ -221,6 +221,7 @@ class Airframe:
                             name=f"{self.name}-failed-{'-'.join(str(int(i) + 1) for i in indices)}")
 
     def describe(self) -> str:
+        """A multi-line human-readable summary (rotors numbered 1..n)."""
         lines = [
             f"Airframe {self.name!r}: {self.n_rotors} rotors, mass {self.mass:.4g} kg, weight {self.weight:.4g} N",
             f"  inertia diag [kg m^2]: {np.diag(self.inertia_matrix).round(6).tolist()}",

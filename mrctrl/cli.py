@@ -146,6 +146,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of ``mrctrl`` with every sub-command registered."""
     parser = argparse.ArgumentParser(prog="mrctrl", description="Multirotor modelling, analysis and control.")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -179,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mrctrl`` console script; returns the exit code (2 on a usage/input error)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

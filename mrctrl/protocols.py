@@ -32,7 +32,9 @@ class Controller(Protocol):
 
     period: float
 
-    def step(self, t: float, state: np.ndarray) -> Any: ...
+    def step(self, t: float, state: np.ndarray) -> Any:
+        """Rotor command omega^2 (n,) [rad^2/s^2] (or a ControlOutput) for ``state`` at time ``t`` [s]."""
+        ...
 
 
 @runtime_checkable
@@ -42,4 +44,6 @@ class WindField(Protocol):
     Stochastic fields draw their noise from the seed they were built with, so the same grid gives the
     same wind every call (reproducible runs)."""
 
-    def velocity(self, t: np.ndarray) -> np.ndarray: ...
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        """Air velocity in E [m/s], shape (N, 3), at the times t (N,) [s]."""
+        ...

@@ -195,6 +195,7 @@ class Reference:
         raise NotImplementedError
 
     def describe(self) -> str:  # pragma: no cover - overridden
+        """A one-line description of the reference for reports."""
         raise NotImplementedError
 
 
@@ -227,6 +228,7 @@ class Hover(Reference):
         return 10.0
 
     def describe(self) -> str:
+        """A one-line description of the reference for reports."""
         return "hover at ({:g}, {:g}, {:g}) m".format(*self.position)
 
 
@@ -258,6 +260,7 @@ class Step(Reference):
         return max(self.time, 0.0) + 5.0
 
     def describe(self) -> str:
+        """A one-line description of the reference for reports."""
         return ("step from ({:g}, {:g}, {:g}) to ({:g}, {:g}, {:g}) m".format(*self.start, *self.target)
                 + f" at t = {self.time:g} s")
 
@@ -315,6 +318,7 @@ class Circle(Reference):
         return self.ramp + 2.0 * self.period
 
     def describe(self) -> str:
+        """A one-line description of the reference for reports."""
         return (f"circle r = {self.radius:g} m, period {self.period:g} s ({self.speed:.3g} m/s), centre "
                 "({:g}, {:g}, {:g}) m".format(*self.center) + f", ramp {self.ramp:g} s")
 
@@ -360,6 +364,7 @@ class FigureEight(Reference):
         return self.ramp + 2.0 * self.period
 
     def describe(self) -> str:
+        """A one-line description of the reference for reports."""
         return (f"figure-eight {self.size_x:g} x {self.size_y:g} m, period {self.period:g} s, centre "
                 "({:g}, {:g}, {:g}) m".format(*self.center) + f", ramp {self.ramp:g} s")
 
@@ -414,6 +419,7 @@ class Lateral(Reference):
         return max(self.start_time, 0.0) + self.duration + 2.0
 
     def describe(self) -> str:
+        """A one-line description of the reference for reports."""
         return (f"lateral {self.distance:g} m along {self.axis.upper()}_E in {self.duration:g} s from "
                 f"t = {self.start_time:g} s, level attitude")
 

@@ -169,6 +169,7 @@ class SimulationResult:
         return cols
 
     def to_csv(self, path: str | Path) -> Path:
+        """Write the named columns (see :meth:`columns`) as CSV with a header row; returns the path."""
         cols = self.columns()
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -177,6 +178,7 @@ class SimulationResult:
         return path
 
     def to_npz(self, path: str | Path) -> Path:
+        """Write the named columns, status and message as a compressed NPZ file; returns the path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, status=self.status.value, message=self.message, **self.columns())

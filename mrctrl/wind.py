@@ -144,9 +144,11 @@ class NoWind(_WindBase):
         return np.zeros((_time_grid(t).size, 3))
 
     def describe(self) -> str:
+        """A one-line description of the field for reports."""
         return "no wind"
 
     def to_spec(self) -> str:
+        """The ``--gust`` spec that :func:`parse_wind_spec` turns back into this field."""
         return "none"
 
 
@@ -168,10 +170,12 @@ class SteadyWind(_WindBase):
         return np.tile(np.asarray(self.air_velocity), (_time_grid(t).size, 1))
 
     def describe(self) -> str:
+        """A one-line description of the field for reports."""
         vx, vy, vz = self.air_velocity
         return f"steady wind ({vx:g}, {vy:g}, {vz:g}) m/s in E"
 
     def to_spec(self) -> str:
+        """The ``--gust`` spec that :func:`parse_wind_spec` turns back into this field."""
         return "steady:" + ",".join(_num(v) for v in self.air_velocity)
 
 
@@ -223,11 +227,13 @@ class OneMinusCosineGust(_WindBase):
         return self.speed(t)[:, None] * self.unit_direction[None, :]
 
     def describe(self) -> str:
+        """A one-line description of the field for reports."""
         d = self.unit_direction
         return (f"1-cosine gust {self.amplitude:g} m/s over {self.duration:g} s from t = {self.start:g} s "
                 f"along ({d[0]:.3g}, {d[1]:.3g}, {d[2]:.3g})")
 
     def to_spec(self) -> str:
+        """The ``--gust`` spec that :func:`parse_wind_spec` turns back into this field."""
         parts = [self.amplitude, self.duration, self.start]
         if self.direction != (1.0, 0.0, 0.0):
             parts += list(self.direction)
@@ -454,6 +460,7 @@ class DrydenTurbulence(_WindBase):
         return np.asarray(self.mean_wind)[None, :] + self.components(t) @ self._axes
 
     def describe(self) -> str:
+        """A one-line description of the field for reports."""
         su, sv, sw = self.intensities
         lu, lv, lw = self.scale_lengths
         kind = f"{self.severity}, " if self.sigma is None else ""
@@ -463,6 +470,7 @@ class DrydenTurbulence(_WindBase):
                 f"seed {self.seed}){mean}")
 
     def to_spec(self) -> str:
+        """The ``--gust`` spec that :func:`parse_wind_spec` turns back into this field."""
         if self.sigma is not None or any(self.mean_wind):
             raise InputError(
                 "DrydenTurbulence with explicit sigma or a mean wind has no wind-spec form; accepted forms: "
@@ -511,9 +519,11 @@ class CompositeWind(_WindBase):
         return total
 
     def describe(self) -> str:
+        """A one-line description of the field for reports."""
         return " + ".join(_describe(f) for f in self.fields)
 
     def to_spec(self) -> str:
+        """The ``--gust`` spec that :func:`parse_wind_spec` turns back into this field."""
         return "+".join(_to_spec(f) for f in self.fields)
 
 

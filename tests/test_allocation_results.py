@@ -1,7 +1,6 @@
 """AllocationResult / BatchAllocationResult: validation, immutability, derived quantities, docs of the API."""
 
 import dataclasses
-import importlib
 import inspect
 import json
 
@@ -94,29 +93,6 @@ def test_batch_result_validation_and_rows():
                               LO, HI, ("", "s"), np.array([True, False]))
     assert len(b) == 2 and b[1].status is AllocationStatus.SATURATED and b[1].solve_time == pytest.approx(1e-6)
     assert [r.attained for r in b] == [True, False]
-
-
-ALLOCATION_MODULES = ["controllers.allocation", "controllers.allocation.results", "controllers.allocation.problem",
-                      "controllers.allocation.backends", "controllers.allocation.base", "controllers.allocation.qp",
-                      "controllers.allocation.baselines", "controllers.allocation.failures",
-                      "controllers.allocation.cli", "controllers.allocation.paper"]
-
-
-def test_public_api_is_documented():
-    missing = []
-    for name in ALLOCATION_MODULES:
-        mod = importlib.import_module(name)
-        assert mod.__doc__, name
-        for attr, obj in vars(mod).items():
-            if attr.startswith("_") or getattr(obj, "__module__", None) != name:
-                continue
-            if inspect.isfunction(obj) or inspect.isclass(obj):
-                if not inspect.getdoc(obj):
-                    missing.append(f"{name}.{attr}")
-                for meth_name, meth in vars(obj).items() if inspect.isclass(obj) else ():
-                    if not meth_name.startswith("_") and inspect.isfunction(meth) and not inspect.getdoc(meth):
-                        missing.append(f"{name}.{attr}.{meth_name}")
-    assert not missing, f"undocumented public names: {missing}"
 
 
 def test_qp_allocator_documents_every_parameter():

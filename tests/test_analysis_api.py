@@ -2,28 +2,10 @@
 imports point one way (analysis -> mrctrl, never the other way)."""
 
 import ast
-import importlib
 import inspect
 from pathlib import Path
 
 import analysis
-
-MODULES = ["analysis", "analysis.cli", "analysis.controllability", "analysis.coupling", "analysis.ellipsoids",
-           "analysis.gramian", "analysis.linearize", "analysis.paper", "analysis.plots", "analysis.polytope",
-           "analysis.report", "analysis.sweep", "analysis.trim", "analysis.wrench_set"]
-
-
-def test_public_api_is_documented():
-    missing = []
-    for name in MODULES:
-        mod = importlib.import_module(name)
-        assert mod.__doc__, name
-        for attr, obj in vars(mod).items():
-            if attr.startswith("_") or getattr(obj, "__module__", None) != name:
-                continue
-            if (inspect.isfunction(obj) or inspect.isclass(obj)) and not inspect.getdoc(obj):
-                missing.append(f"{name}.{attr}")
-    assert not missing, f"undocumented public names: {missing}"
 
 
 def test_package_exports_the_issue_names():

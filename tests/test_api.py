@@ -2,6 +2,7 @@
 
 import importlib
 import inspect
+import pkgutil
 
 import numpy as np
 from hypothesis import given
@@ -11,21 +12,41 @@ from mrctrl import Airframe, Rotor
 from mrctrl.geometry import movement_matrix_from_geometry
 from mrctrl.model import build_model
 
-CORE_MODULES = ["mrctrl.airframe", "mrctrl.airframes", "mrctrl.airframe_io", "mrctrl.geometry", "mrctrl.model",
-                "mrctrl.simulation", "mrctrl.trim", "mrctrl.conventions", "mrctrl.protocols", "mrctrl.codegen",
-                "mrctrl.scenarios", "mrctrl.errors", "mrctrl.wind", "mrctrl.references", "mrctrl.validation"]
+PACKAGES = ("mrctrl", "controllers", "analysis")
+
+
+def _all_modules() -> list[str]:
+    names = []
+    for pkg in PACKAGES:
+        mod = importlib.import_module(pkg)
+        names.append(pkg)
+        names += [m.name for m in pkgutil.walk_packages(mod.__path__, prefix=f"{pkg}.")]
+    return names
+
+
+def test_every_module_is_found():
+    names = _all_modules()
+    for expected in ("mrctrl.model", "controllers.allocation.qp", "controllers.mpc.nmpc", "analysis.sweep"):
+        assert expected in names
 
 
 def test_public_api_is_documented():
+    """Every public module, function, class and public method of the three packages has a docstring."""
     missing = []
-    for name in CORE_MODULES:
+    for name in _all_modules():
         mod = importlib.import_module(name)
-        assert mod.__doc__, name
+        if not mod.__doc__:
+            missing.append(name)
         for attr, obj in vars(mod).items():
             if attr.startswith("_") or getattr(obj, "__module__", None) != name:
                 continue
-            if (inspect.isfunction(obj) or inspect.isclass(obj)) and not inspect.getdoc(obj):
+            if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+                continue
+            if not inspect.getdoc(obj):
                 missing.append(f"{name}.{attr}")
+            for meth_name, meth in (vars(obj).items() if inspect.isclass(obj) else ()):
+                if not meth_name.startswith("_") and inspect.isfunction(meth) and not inspect.getdoc(meth):
+                    missing.append(f"{name}.{attr}.{meth_name}")
     assert not missing, f"undocumented public names: {missing}"
 
 
