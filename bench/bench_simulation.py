@@ -8,11 +8,15 @@ per-step Python call of the CasADi RK4 Function. Run by hand:  python bench/benc
 from __future__ import annotations
 
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from mrctrl import airframes
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
+
+from mrctrl import airframes  # noqa: E402
 from mrctrl.conventions import GRAVITY, quaternion_to_rotation
 from mrctrl.model import build_model
 from mrctrl.scenarios import paper_table2_schedule, run_paper_table2
