@@ -1,5 +1,5 @@
-"""Closed-loop tracking scenarios: reference + wind + controller (NMPC or LQR) + the 1 kHz plant, and the
-metrics users compare.
+"""Closed-loop tracking scenarios: reference + wind + controller (NMPC, LQR or geometric SE(3)) + the 1 kHz
+plant, and the metrics users compare.
 
 Metrics (:class:`TrackingMetrics`, written to ``metrics.json``)
     position_rmse [m], max_position_error [m]: |p - p_ref| over every plant sample;
@@ -30,12 +30,13 @@ from mrctrl.references import REFERENCES, get_reference
 from mrctrl.simulation import SimulationResult, simulate
 from mrctrl.wind import parse_wind_spec
 
+from .geometric import GeometricController
 from .lqr import LQRController
 from .mpc.config import SOLVER_NAMES, MPCWeights
 from .mpc.nmpc import NMPC
 
 TRAJECTORIES: tuple[str, ...] = tuple(REFERENCES)
-CONTROLLERS: tuple[str, ...] = ("mpc", "lqr")
+CONTROLLERS: tuple[str, ...] = ("mpc", "lqr", "se3")
 SATURATION_MARGIN = 1e-3  # fraction of the omega^2 range counted as "at the limit"
 
 METRIC_UNITS: dict[str, str] = {
@@ -62,11 +63,13 @@ class TrackingScenario:
         gust: wind spec of :func:`mrctrl.wind.parse_wind_spec` (``none``, ``steady:..``, ``1cos:..``,
             ``dryden:..``, joined by ``+``).
         seed: seed of the stochastic wind and of the sensor noise.
-        controller: ``"mpc"`` or ``"lqr"``.  solver: the MPC solver (:data:`SOLVER_NAMES`).
+        controller: ``"mpc"``, ``"lqr"`` or ``"se3"`` (:mod:`controllers.geometric`).  solver: the MPC solver
+            (:data:`SOLVER_NAMES`).
         airframe: the vehicle (default: the paper's Hexa X).
         duration: simulated time [s]; None = the reference's suggested duration.
         observer: attach the disturbance observer (to either controller).
-        mpc_period, lqr_period: control periods [s].  horizon, dt: MPC horizon and shooting interval [s].
+        mpc_period, lqr_period: control periods [s] (``lqr_period`` also for ``"se3"``).  horizon, dt: MPC
+            horizon and shooting interval [s].
         weights: MPC weights (None = defaults).  plant_dt: plant step [s].
         sensor_noise: standard deviation(s) added to the measured 13-state, or None.
     """
@@ -117,10 +120,12 @@ class TrackingScenario:
         d = self.reference().suggested_duration if self.duration is None else self.duration
         return round(d / self.plant_dt) * self.plant_dt
 
-    def build_controller(self, reference: Any) -> NMPC | LQRController:
+    def build_controller(self, reference: Any) -> NMPC | LQRController | GeometricController:
         """The controller of this scenario, tracking ``reference``."""
         if self.controller == "lqr":
             return LQRController(self.airframe, reference, period=self.lqr_period, observer=self.observer)
+        if self.controller == "se3":
+            return GeometricController(self.airframe, reference, period=self.lqr_period, observer=self.observer)
         return NMPC(self.airframe, horizon=self.horizon, dt=self.dt, reference=reference, solver=self.solver,
                     weights=self.weights, observer=self.observer, control_period=self.mpc_period)
 

@@ -120,7 +120,7 @@ def test_saturation_time_deadline_misses_and_fallbacks_on_synthetic_data():
     ("kwargs", "match"),
     [
         (dict(trajectory="spiral"), r"trajectory must be one of .*figure8.*got 'spiral'"),
-        (dict(controller="pid"), r"controller must be one of \('mpc', 'lqr'\), got 'pid'"),
+        (dict(controller="pid"), r"controller must be one of \('mpc', 'lqr', 'se3'\), got 'pid'"),
         (dict(gust="breeze:3"), r"breeze"),
         (dict(duration=-1.0), r"duration must be > 0 s or None"),
         (dict(seed=-2), r"seed must be an integer >= 0"),

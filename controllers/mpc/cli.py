@@ -1,4 +1,4 @@
-"""``mrctrl track``: one closed-loop tracking run (reference, wind, NMPC or LQR, the 1 kHz plant).
+"""``mrctrl track``: one closed-loop tracking run (reference, wind, NMPC, LQR or SE(3), the 1 kHz plant).
 
     mrctrl track --trajectory figure8 --gust dryden:moderate --seed 1 --controller mpc [--solver fast]
                  [--airframe NAME|FILE.toml] [--tilt DEG] [--scheme radial|tangential] [--duration S]
@@ -25,7 +25,7 @@ from .config import SOLVER_NAMES
 
 def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``track`` on an argparse sub-parser collection; returns the new parser."""
-    p = subparsers.add_parser("track", help="closed-loop trajectory tracking under wind (NMPC or LQR)",
+    p = subparsers.add_parser("track", help="closed-loop trajectory tracking under wind (NMPC, LQR or SE(3))",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trajectory", required=True, choices=TRAJECTORIES + ("figure-eight",),
                    help="reference trajectory")
@@ -38,7 +38,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     add_airframe_arguments(p)
     p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the trajectory's)")
     p.add_argument("--period", type=float, default=None,
-                   help="control period [s] (default 0.02 for mpc, 0.01 for lqr)")
+                   help="control period [s] (default 0.02 for mpc, 0.01 for lqr and se3)")
     p.add_argument("--no-observer", action="store_true", help="run without the disturbance observer")
     p.add_argument("--sensor-noise", type=float, default=None,
                    help="standard deviation added to every measured state component (position m, quaternion, "

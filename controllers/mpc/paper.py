@@ -1,5 +1,5 @@
 """The NMPC section of ``mrctrl paper``: the flat default hexarotor and a tangentially tilted one tracking the
-same references under the same gusts with the NMPC and the LQR baseline, side by side, and the disturbance
+same references under the same gusts with the NMPC and the LQR and SE(3) baselines, side by side, and the disturbance
 observer's effect under steady wind."""
 
 from __future__ import annotations
@@ -20,6 +20,9 @@ FIGURE8_GUST = "dryden:moderate"
 LATERAL_GUST = "1cos:3,1,2,0,1,0"
 STEADY_GUST = "steady:3,0,0"
 SEED = 1
+
+
+CONTROLLER_LABELS = {"mpc": "MPC", "lqr": "LQR", "se3": "SE(3)"}
 
 
 def _airframes() -> list[tuple[str, Any]]:
@@ -97,8 +100,10 @@ def paper_section(out_dir: Path, progress: bool = True) -> str:
         "",
         "Closed loop: the 13-state quaternion plant integrated by RK4 at 1 kHz with the wind acting through the "
         "body drag on the air-relative velocity; NMPC (N = 20, dt = 0.05 s, 50 Hz, real-time iteration: one "
-        "Gauss-Newton QP per step, condensed and solved with DAQP) against an LQR at hover (`control.lqr`, "
-        "100 Hz) followed by the QP allocator; both with the momentum disturbance observer. Same references, "
+        "Gauss-Newton QP per step, condensed and solved with DAQP) against two baselines at 100 Hz followed by "
+        "the QP allocator: an LQR at hover (`control.lqr`) and a geometric SE(3) controller (Lee et al. 2010; "
+        "thrust vectoring on the flat airframe, full pose on the tilted one); all with the momentum disturbance "
+        "observer. Same references, "
         f"same gusts (seed {SEED}). Attitude error: the rotation angle between actual and reference attitude "
         "(the references keep the attitude level).",
         "",
@@ -111,14 +116,14 @@ def paper_section(out_dir: Path, progress: bool = True) -> str:
     for s_label, kw in _scenarios():
         runs: list[tuple[str, TrackingResult]] = []
         for af_label, af in _airframes():
-            for ctrl in ("mpc", "lqr"):
+            for ctrl in ("mpc", "lqr", "se3"):
                 scenario = TrackingScenario(controller=ctrl, airframe=af, seed=SEED, **kw)
                 result = run_scenario(scenario, progress=progress)
                 name = f"{kw['trajectory']}_{'tilted' if af.tilt_deg else 'flat'}_{ctrl}"
                 write_outputs(result, out_dir / "runs" / name, plots=False)
                 summary[name] = result.metrics.to_dict()
-                runs.append((f"{af_label}, {ctrl.upper()}", result))
-                lines.append(_row(s_label, af_label, ctrl.upper(), result))
+                runs.append((f"{af_label}, {CONTROLLER_LABELS[ctrl]}", result))
+                lines.append(_row(s_label, af_label, CONTROLLER_LABELS[ctrl], result))
         fig = f"mpc_{kw['trajectory']}.png"
         _figure(runs, out_dir / fig, s_label)
         figures.append((s_label, fig))
@@ -157,7 +162,8 @@ def paper_section(out_dir: Path, progress: bool = True) -> str:
         "Reading: the tilted airframe generates lateral force without tilting, so it tracks the level-attitude "
         "references with a small attitude error, while the flat one has to bank (large attitude error) and lags. "
         "The LQR, designed at hover, has no preview of the reference; on the flat airframe it can only tilt "
-        "once a position error has built up, hence its larger lag. Per-run metrics: `runs/*/metrics.json`, "
+        "once a position error has built up, hence its larger lag; the SE(3) controller feeds the reference's "
+        "acceleration and the desired body rates forward and has no such lag. Per-run metrics: `runs/*/metrics.json`, "
         f"`mpc_summary.json`. Section run time {time.perf_counter() - t_start:.1f} s.",
         "",
     ]
