@@ -69,7 +69,7 @@ from mrctrl.references import Hover
 from mrctrl.trim import hover_trim
 
 from .lqr import Allocator, default_allocator
-from .mpc.observer import DisturbanceObserver, ObserverConfig
+from .mpc.observer import DisturbanceObserver, ObserverConfig, make_observer
 from .mpc.target import MIN_THRUST_FRACTION
 
 MODES: tuple[str, ...] = ("auto", "full_pose", "thrust_vectoring")
@@ -223,16 +223,7 @@ class GeometricController:
         self.allocator = default_allocator(airframe) if allocator is None else allocator
         if not callable(getattr(self.allocator, "allocate", None)):
             raise InputError(f"allocator must have an allocate(wrench) method, got {type(self.allocator).__name__}")
-        if observer is None or observer is False:
-            self.observer = None
-        elif observer is True:
-            self.observer = DisturbanceObserver(airframe, self.period)
-        elif isinstance(observer, ObserverConfig):
-            self.observer = DisturbanceObserver(airframe, self.period, observer)
-        elif isinstance(observer, DisturbanceObserver):
-            self.observer = observer
-        else:
-            raise InputError(f"observer must be a DisturbanceObserver, ObserverConfig, True or None, got {observer!r}")
+        self.observer = make_observer(airframe, self.period, observer)
 
         self.hover_command = hover_trim(airframe).omega_squared.copy()
         self._mass = airframe.mass

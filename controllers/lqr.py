@@ -40,7 +40,7 @@ from mrctrl.references import Hover
 from mrctrl.trim import hover_trim
 
 from .allocation import QPAllocator
-from .mpc.observer import DisturbanceObserver, ObserverConfig
+from .mpc.observer import DisturbanceObserver, ObserverConfig, make_observer
 from .mpc.ocp import sample_reference
 from .mpc.target import TargetGenerator
 
@@ -149,16 +149,7 @@ class LQRController:
         if not callable(getattr(self.reference, "sample", None)):
             raise InputError(f"reference must have a sample(t) method, got {type(self.reference).__name__}")
         self.allocator = default_allocator(airframe) if allocator is None else allocator
-        if observer is None or observer is False:
-            self.observer = None
-        elif observer is True:
-            self.observer = DisturbanceObserver(airframe, self.period)
-        elif isinstance(observer, ObserverConfig):
-            self.observer = DisturbanceObserver(airframe, self.period, observer)
-        elif isinstance(observer, DisturbanceObserver):
-            self.observer = observer
-        else:
-            raise InputError(f"observer must be a DisturbanceObserver, ObserverConfig, True or None, got {observer!r}")
+        self.observer = make_observer(airframe, self.period, observer)
 
         model = build_model(airframe)
         trim = hover_trim(airframe)

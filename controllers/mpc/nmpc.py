@@ -32,7 +32,7 @@ from mrctrl.references import Hover
 
 from .backend import BackendSolution, SolveInputs
 from .config import MPCConfig, MPCWeights
-from .observer import DisturbanceObserver, ObserverConfig
+from .observer import DisturbanceObserver, ObserverConfig, make_observer
 from .ocp import TrackingOCP
 from .results import FallbackSource, MPCResult, MPCStatus
 from .solvers import make_backend
@@ -125,24 +125,13 @@ class NMPC:
         if wind_arr.shape != (3,) or not np.all(np.isfinite(wind_arr)):
             raise InputError(f"wind must be 3 finite numbers [m/s], got {wind!r}")
         self.wind = wind_arr
-        self.observer = self._make_observer(observer)
+        self.observer = make_observer(self.airframe, self.period, observer)
         self._lower, self._upper = airframe.rotor_limits()
         self._plan: _Plan | None = None
         self._last_command: np.ndarray | None = None
         self.last_result: MPCResult | None = None
 
     # ------------------------------------------------------------------ configuration
-    def _make_observer(self, observer: Any) -> DisturbanceObserver | None:
-        if observer is None or observer is False:
-            return None
-        if observer is True:
-            return DisturbanceObserver(self.airframe, self.period)
-        if isinstance(observer, ObserverConfig):
-            return DisturbanceObserver(self.airframe, self.period, observer)
-        if isinstance(observer, DisturbanceObserver):
-            return observer
-        raise InputError(f"observer must be a DisturbanceObserver, ObserverConfig, True or None, got {observer!r}")
-
     @property
     def period(self) -> float:
         """Controller period [s] (Controller protocol)."""

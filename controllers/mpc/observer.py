@@ -131,6 +131,20 @@ class DisturbanceObserver:
         return self._steps[h]
 
 
+def make_observer(airframe: Airframe, period: float, observer: Any) -> DisturbanceObserver | None:
+    """The observer a controller was asked for: ``None``/``False`` (none), ``True`` (default settings), an
+    :class:`ObserverConfig`, or a ready :class:`DisturbanceObserver` (used as is)."""
+    if observer is None or observer is False:
+        return None
+    if observer is True:
+        return DisturbanceObserver(airframe, period)
+    if isinstance(observer, ObserverConfig):
+        return DisturbanceObserver(airframe, period, observer)
+    if isinstance(observer, DisturbanceObserver):
+        return observer
+    raise InputError(f"observer must be a DisturbanceObserver, ObserverConfig, True or None, got {observer!r}")
+
+
 class _BufferedStep:
     """The model's RK4 step, compiled (cached) and called through ``Function.buffer()``; the Function is
     kept here because a buffer does not keep its Function alive."""
