@@ -67,6 +67,7 @@ from mrctrl.conventions import (
 from mrctrl.errors import InputError
 from mrctrl.references import Hover
 from mrctrl.trim import hover_trim
+from mrctrl.validation import axis_triple
 
 from .lqr import Allocator, default_allocator
 from .mpc.observer import DisturbanceObserver, ObserverConfig, make_observer
@@ -109,17 +110,6 @@ def rotation_log(rotation: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------- gains
-def _gain3(name: str, value: Any) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"GeometricGains.{name} must be 1 or 3 finite numbers > 0, got {value!r}") from exc
-    if arr.size == 1:
-        arr = np.repeat(arr, 3)
-    if arr.size != 3 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InputError(f"GeometricGains.{name} must be 1 or 3 finite numbers > 0, got {value!r}")
-    return (float(arr[0]), float(arr[1]), float(arr[2]))
-
 
 @dataclass(frozen=True)
 class GeometricGains:
@@ -144,7 +134,7 @@ class GeometricGains:
 
     def __post_init__(self) -> None:
         for name in ("position", "velocity", "attitude", "angular_rate"):
-            object.__setattr__(self, name, _gain3(name, getattr(self, name)))
+            object.__setattr__(self, name, axis_triple(f"GeometricGains.{name}", getattr(self, name)))
         tilt = self.max_tilt
         if isinstance(tilt, bool) or not isinstance(tilt, (int, float)) or not (0.0 < tilt < math.pi / 2):
             raise InputError(f"GeometricGains.max_tilt must be in (0, pi/2) rad, got {tilt!r}")

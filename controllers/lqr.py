@@ -38,20 +38,12 @@ from mrctrl.errors import InputError
 from mrctrl.model import build_model
 from mrctrl.references import Hover
 from mrctrl.trim import hover_trim
+from mrctrl.validation import axis_triple
 
 from .allocation import QPAllocator
 from .mpc.observer import DisturbanceObserver, ObserverConfig, make_observer
 from .mpc.ocp import sample_reference
 from .mpc.target import TargetGenerator
-
-
-def _weights3(name: str, value: Any) -> tuple[float, float, float]:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.size == 1:
-        arr = np.repeat(arr, 3)
-    if arr.size != 3 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InputError(f"LQRWeights.{name} must be 3 finite numbers > 0, got {value!r}")
-    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 @dataclass(frozen=True)
@@ -72,7 +64,7 @@ class LQRWeights:
 
     def __post_init__(self) -> None:
         for name in ("position", "attitude", "velocity", "rates", "force", "torque"):
-            object.__setattr__(self, name, _weights3(name, getattr(self, name)))
+            object.__setattr__(self, name, axis_triple(f"LQRWeights.{name}", getattr(self, name)))
 
     def state_matrix(self) -> np.ndarray:
         """Q (12, 12), diagonal."""

@@ -41,3 +41,19 @@ def vector3(name: str, value: Any) -> tuple[float, float, float]:
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name} must be finite, got {value!r}")
     return float(arr[0]), float(arr[1]), float(arr[2])
+
+
+def axis_triple(name: str, value: Any, allow_zero: bool = False) -> tuple[float, float, float]:
+    """A per-axis parameter: one number (used for all three axes) or three, finite and > 0 (>= 0 with
+    ``allow_zero``)."""
+    bound = ">= 0" if allow_zero else "> 0"
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be 1 or 3 finite numbers {bound}, got {value!r}") from exc
+    if arr.size == 1:
+        arr = np.repeat(arr, 3)
+    bad = np.any(arr < 0) if allow_zero else np.any(arr <= 0)
+    if arr.size != 3 or not np.all(np.isfinite(arr)) or bad:
+        raise InputError(f"{name} must be 1 or 3 finite numbers {bound}, got {value!r}")
+    return float(arr[0]), float(arr[1]), float(arr[2])

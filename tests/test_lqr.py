@@ -78,7 +78,7 @@ def test_invalid_state_gives_hover_and_protocol_output():
 def test_bad_arguments():
     with pytest.raises(InputError, match="period must be > 0 s"):
         LQRController(FLAT, period=0.0)
-    with pytest.raises(InputError, match="LQRWeights.force must be 3 finite numbers > 0"):
+    with pytest.raises(InputError, match="LQRWeights.force must be 1 or 3 finite numbers > 0"):
         LQRWeights(force=0.0)
     with pytest.raises(InputError, match="state must have 13"):
         LQRController(FLAT).step(0.0, np.zeros(3))

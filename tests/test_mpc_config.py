@@ -43,8 +43,8 @@ def test_config_rejects_bad_values_with_named_messages(kwargs, match):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        (dict(position=(1.0, -1.0, 1.0)), r"MPCWeights.position must be 3 finite numbers >= 0"),
-        (dict(attitude=(1.0, 2.0)), r"MPCWeights.attitude must be 3 finite numbers"),
+        (dict(position=(1.0, -1.0, 1.0)), r"MPCWeights.position must be 1 or 3 finite numbers >= 0"),
+        (dict(attitude=(1.0, 2.0)), r"MPCWeights.attitude must be 1 or 3 finite numbers"),
         (dict(input=0.0), r"MPCWeights.input must be > 0"),
         (dict(terminal="lqr"), r"terminal must be one of \('dare', 'scaled'\), got 'lqr'"),
         (dict(rates=0.0), r"terminal='dare' needs every state weight > 0"),

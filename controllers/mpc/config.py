@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from mrctrl.errors import InputError
+from mrctrl.validation import axis_triple
 
 SOLVER_NAMES: tuple[str, ...] = ("fast", "rti", "ipopt", "sqp", "fatrop")
 """Solver names accepted by :class:`MPCConfig` (``"rti"`` is an alias of ``"fast"``); see
@@ -23,17 +24,6 @@ SOLVER_NAMES: tuple[str, ...] = ("fast", "rti", "ipopt", "sqp", "fatrop")
 
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "scaled")
 
-
-def _triple(name: str, value: Any) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"MPCWeights.{name} must be 3 numbers >= 0, got {value!r}") from exc
-    if arr.size == 1:
-        arr = np.repeat(arr, 3)
-    if arr.size != 3 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise InputError(f"MPCWeights.{name} must be 3 finite numbers >= 0, got {value!r}")
-    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 def _positive(owner: str, name: str, value: Any, allow_none: bool = False, allow_zero: bool = False) -> Any:
@@ -72,7 +62,7 @@ class MPCWeights:
 
     def __post_init__(self) -> None:
         for name in ("position", "attitude", "velocity", "rates"):
-            object.__setattr__(self, name, _triple(name, getattr(self, name)))
+            object.__setattr__(self, name, axis_triple(f"MPCWeights.{name}", getattr(self, name), allow_zero=True))
         object.__setattr__(self, "input", _positive("MPCWeights", "input", self.input))
         if self.terminal not in TERMINAL_COSTS:
             raise InputError(f"MPCWeights.terminal must be one of {TERMINAL_COSTS}, got {self.terminal!r}")
