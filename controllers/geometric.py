@@ -65,11 +65,10 @@ from mrctrl.conventions import (
     rotation_matrix,
 )
 from mrctrl.errors import InputError
-from mrctrl.references import Hover
 from mrctrl.trim import hover_trim
 from mrctrl.validation import axis_triple
 
-from .lqr import Allocator, default_allocator
+from .lqr import Allocator, check_controller_arguments, default_allocator
 from .mpc.observer import DisturbanceObserver, ObserverConfig, make_observer
 from .mpc.target import MIN_THRUST_FRACTION
 
@@ -191,18 +190,11 @@ class GeometricController:
     def __init__(self, airframe: Airframe, reference: Any = None, period: float = 0.01,
                  gains: GeometricGains | None = None, allocator: Allocator | None = None,
                  observer: DisturbanceObserver | ObserverConfig | bool | None = None, mode: str = "auto") -> None:
-        if not isinstance(airframe, Airframe):
-            raise InputError(f"airframe must be an Airframe, got {type(airframe).__name__}")
-        if isinstance(period, bool) or not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise InputError(f"period must be > 0 s, got {period!r}")
+        self.period, self.reference = check_controller_arguments(airframe, period, reference)
         self.airframe = airframe
-        self.period = float(period)
         self.gains = GeometricGains() if gains is None else gains
         if not isinstance(self.gains, GeometricGains):
             raise InputError(f"gains must be a GeometricGains, got {type(self.gains).__name__}")
-        self.reference = Hover() if reference is None else reference
-        if not callable(getattr(self.reference, "sample", None)):
-            raise InputError(f"reference must have a sample(t) method, got {type(self.reference).__name__}")
         if mode not in MODES:
             raise InputError(f"mode must be one of {MODES}, got {mode!r}")
         self.fully_actuated = is_fully_actuated(airframe)

@@ -83,6 +83,19 @@ class Allocator(Protocol):
         ...
 
 
+def check_controller_arguments(airframe: Any, period: Any, reference: Any) -> tuple[float, Any]:
+    """Validate what every baseline controller takes: an Airframe, a control period [s] > 0, and a reference
+    with ``sample(t)`` (default: hover at the origin). Returns (period, reference)."""
+    if not isinstance(airframe, Airframe):
+        raise InputError(f"airframe must be an Airframe, got {type(airframe).__name__}")
+    if isinstance(period, bool) or not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+        raise InputError(f"period must be > 0 s, got {period!r}")
+    reference = Hover() if reference is None else reference
+    if not callable(getattr(reference, "sample", None)):
+        raise InputError(f"reference must have a sample(t) method, got {type(reference).__name__}")
+    return float(period), reference
+
+
 def default_allocator(airframe: Airframe) -> Allocator:
     """The exact QP allocator of :mod:`controllers.allocation`, loop-safe (a NaN wrench gives the
     previous/hover command with status ``invalid_input`` instead of an exception inside the loop)."""
@@ -128,18 +141,11 @@ class LQRController:
     def __init__(self, airframe: Airframe, reference: Any = None, period: float = 0.01,
                  weights: LQRWeights | None = None, allocator: Allocator | None = None,
                  observer: DisturbanceObserver | ObserverConfig | bool | None = None) -> None:
-        if not isinstance(airframe, Airframe):
-            raise InputError(f"airframe must be an Airframe, got {type(airframe).__name__}")
-        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise InputError(f"period must be > 0 s, got {period!r}")
+        self.period, self.reference = check_controller_arguments(airframe, period, reference)
         self.airframe = airframe
-        self.period = float(period)
         self.weights = LQRWeights() if weights is None else weights
         if not isinstance(self.weights, LQRWeights):
             raise InputError(f"weights must be an LQRWeights, got {type(self.weights).__name__}")
-        self.reference = Hover() if reference is None else reference
-        if not callable(getattr(self.reference, "sample", None)):
-            raise InputError(f"reference must have a sample(t) method, got {type(self.reference).__name__}")
         self.allocator = default_allocator(airframe) if allocator is None else allocator
         self.observer = make_observer(airframe, self.period, observer)
 
