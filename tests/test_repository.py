@@ -108,3 +108,22 @@ def test_the_guard_would_catch_a_rank_computed_in_a_controller(tmp_path, monkeyp
     (tmp_path / "analysis").mkdir()
     with pytest.raises(AssertionError, match="rogue.py:4 uses matrix_rank"):
         test_no_rank_pseudo_inverse_or_attainable_set_outside_the_core()
+
+
+def test_every_package_is_installed_by_pip_install():
+    """`pip install .` ships every package (a hand-written list once left out mrctrl.cli and others)."""
+    import fnmatch
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    packages = sorted(".".join(p.parent.relative_to(ROOT).parts) for top in ("mrctrl", "controllers", "analysis")
+                      for p in (ROOT / top).rglob("__init__.py"))
+    if "packages" in config and isinstance(config["packages"], list):
+        missing = [p for p in packages if p not in config["packages"]]
+    else:
+        include = config["packages"]["find"]["include"]
+        missing = [p for p in packages if not any(fnmatch.fnmatch(p, pat) for pat in include)]
+    assert not missing, f"not installed by `pip install .`: {missing}"
