@@ -11,6 +11,8 @@ report needs. Main entry points:
 * :func:`linearize` (airframe) -> ``control.StateSpace`` at hover (exact CasADi Jacobians).
 * :func:`force_ellipsoid`, :func:`torque_ellipsoid` - the paper's Figs. 7-8.
 * :func:`write_report` (the ``mrctrl report controllability`` command).
+* :func:`load_campaign` (a campaign folder) -> pandas DataFrame of its runs; :func:`campaign_statistics`,
+  :func:`write_campaign_report` (the ``mrctrl campaign report`` command): :mod:`.campaign_report`.
 
 For convenience it re-exports the core's :class:`~mrctrl.capability.WrenchSet`, the static-hover functions of
 :mod:`mrctrl.capability.hover` and :func:`mrctrl.trim.hover_trim` (they live in :mod:`mrctrl`).
@@ -28,6 +30,7 @@ from mrctrl.capability import (
 )
 from mrctrl.trim import HoverTrim, hover_trim
 
+from .campaign_report import CampaignReport, campaign_statistics, load_campaign, worst_runs, write_campaign_report
 from .controllability import ControllabilityReport, controllability
 from .ellipsoids import Ellipsoid, force_ellipsoid, torque_ellipsoid
 from .gramian import controllability_gramian, kalman_rank
@@ -38,6 +41,7 @@ from .sweep import TABLE1_TILTS_DEG, SweepResult, load_summary, sweep
 __all__ = [
     "CouplingClass", "HoverStatus", "StaticHover", "WrenchSet", "coupling_analysis", "hover_level",
     "hover_possible", "static_hover", "HoverTrim", "hover_trim",
+    "CampaignReport", "campaign_statistics", "load_campaign", "worst_runs", "write_campaign_report",
     "ControllabilityReport", "Ellipsoid", "HoverLinearization", "ReportFiles", "SweepResult", "TABLE1_TILTS_DEG",
     "controllability", "controllability_gramian", "force_ellipsoid", "kalman_rank", "linearize",
     "linearize_hover", "load_summary", "sweep", "torque_ellipsoid", "write_report",

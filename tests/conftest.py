@@ -1,12 +1,47 @@
-"""Shared test set-up: headless plots, a hypothesis profile that tolerates CasADi's first-call cost."""
+"""Shared test set-up: headless plots, a hypothesis profile that tolerates CasADi's first-call cost, and the
+session's Dask cluster of the campaign tests (``dask_client``)."""
 
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 
 settings.register_profile(
     "mrctrl", deadline=None, max_examples=60, suppress_health_check=[HealthCheck.too_slow], derandomize=True
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "mrctrl"))
+
+
+def _children():
+    """Child processes of this one, multiprocessing's resource tracker aside (it lives until exit)."""
+    import psutil
+
+    return [c for c in psutil.Process().children(recursive=True)
+            if "resource_tracker" not in " ".join(c.cmdline())]
+
+
+def _listening_ports():
+    import psutil
+
+    procs = [psutil.Process(), *psutil.Process().children(recursive=True)]
+    return sorted({c.laddr.port for p in procs for c in p.net_connections("tcp") if c.status == psutil.CONN_LISTEN})
+
+
+@pytest.fixture(scope="session")
+def dask_client():
+    """One Dask LocalCluster of 2 worker processes for the session (the campaign tests share it); on teardown
+    no child process and no listening port may be left."""
+    import psutil
+
+    from controllers.campaign import local_client
+
+    before = {c.pid for c in _children()}
+    with local_client(2) as client:
+        yield client
+    left = [c for c in _children() if c.pid not in before]
+    psutil.wait_procs(left, timeout=10)
+    left = [" ".join(c.cmdline())[:100] for c in _children() if c.pid not in before]
+    assert left == [], f"child processes left by the Dask cluster: {left}"
+    assert _listening_ports() == [], f"listening ports left: {_listening_ports()}"

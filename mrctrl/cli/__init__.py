@@ -9,6 +9,7 @@ This package sits on top of the three packages: it is the only place that import
     mrctrl report controllability ...
     mrctrl allocate --wrench ...
     mrctrl track --trajectory ...
+    mrctrl campaign run SPEC.toml --out DIR | mrctrl campaign report DIR
 """
 
 from __future__ import annotations
@@ -18,9 +19,9 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import MrctrlError
-from . import allocate, info, paper, report, simulate, track
+from . import allocate, campaign, info, paper, report, simulate, track
 
-COMMANDS = (info, simulate, paper, report, allocate, track)
+COMMANDS = (info, simulate, paper, report, allocate, track, campaign)
 """The command modules, in the order of ``mrctrl --help``."""
 
 
