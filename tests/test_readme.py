@@ -5,7 +5,8 @@
   code named by a trailing ``# exit N`` comment), ``pip install ...`` is what CI itself does and is skipped, and
   ``python -m pytest`` is the suite itself (``test_repository`` checks it is what ``.ci/run`` runs);
 * ```toml blocks whose first line is ``# FILE.toml`` are written to that file before every block runs (so a
-  command can use them), and must load: an airframe file with ``load_airframe``, a plant file with ``load_plant``;
+  command can use them), and must load: an airframe file with ``load_airframe``, a plant file with ``load_plant``,
+  a campaign spec (it has ``seeds``) with ``controllers.campaign.load_spec``;
 * ```text blocks are synopses and output, not run.
 
 Any other fence (or a bare one) fails, so nothing in the README escapes this test.
@@ -120,7 +121,11 @@ def _check_toml(lineno: int, body: str, folder: Path) -> None:
     first = body.splitlines()[0].strip()
     assert re.fullmatch(r"#\s*[\w.-]+\.toml", first), f"README.md:{lineno}: a toml block starts with '# FILE.toml'"
     path = folder / first.lstrip("#").strip()
-    if "plant" in data or "motor" in data or "aerodynamics" in data or "sensors" in data:
+    if "seeds" in data:
+        from controllers.campaign import load_spec
+
+        load_spec(path)
+    elif "plant" in data or "motor" in data or "aerodynamics" in data or "sensors" in data:
         from mrctrl.plant import load_plant
 
         load_plant(path)
