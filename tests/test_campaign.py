@@ -297,3 +297,38 @@ def test_the_command_line_end_to_end_on_its_own_cluster(tmp_path, capsys):
     left = [c for c in _children() if c.pid not in before]
     psutil.wait_procs(left, timeout=10)
     assert [c for c in _children() if c.pid not in before] == []
+
+
+@pytest.mark.slow
+def test_a_run_whose_worker_dies_is_recorded_and_retried(dask_client, tmp_path):
+    """With allowed-failures = 0 the scheduler gives up on a run at its worker's first death (KilledWorker): the
+    run becomes a worker_died row (exit 4), and --retry-failed runs it again."""
+    import dask
+
+    from controllers.campaign import local_client
+
+    (tmp_path / "spec.toml").write_text(KILL_SPEC.replace("seeds = 6", "seeds = 2"))
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), local_client(2) as client:
+        victim = next(iter(client.run(os.getpid).values()))
+        runs_dir = tmp_path / "out" / "runs"
+
+        def kill_after_one_run():
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                if runs_dir.is_dir() and any(runs_dir.glob("run-*.json")):
+                    os.kill(victim, signal.SIGKILL)
+                    return
+                time.sleep(0.02)
+
+        killer = threading.Thread(target=kill_after_one_run)
+        killer.start()
+        result = run_campaign(tmp_path / "spec.toml", tmp_path / "out", client=client, progress=False)
+        killer.join()
+    assert result.status is CampaignStatus.INCOMPLETE and result.worker_died >= 1
+    assert result.failed_runs == result.worker_died and "lost their worker" in result.message
+    df = pd.read_parquet(result.results)
+    died = df[df["status"] == "worker_died"]
+    assert len(died) == result.worker_died and died["error"].str.startswith("KilledWorker").all()
+    again = run_campaign(tmp_path / "spec.toml", tmp_path / "out", client=dask_client, progress=False,
+                         retry_failed=True)
+    assert again.executed == result.worker_died and again.status is CampaignStatus.COMPLETED

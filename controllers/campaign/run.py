@@ -305,8 +305,13 @@ def _execute_dask(client: Any, todo: list[CampaignRun], out: Path, rows: dict[st
         run = by_key[fut.key]
         if fut.status == "finished":
             row = res
-        else:  # KilledWorker after allowed-failures, or something that escaped run_one
+        else:  # KilledWorker after allowed-failures, cancelled, or something that escaped run_one
             exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
+            if not isinstance(exc, BaseException):
+                try:
+                    exc = fut.exception(timeout=10)
+                except Exception as err:  # CancelledError, TimeoutError: the reason is the error itself
+                    exc = err
             row = _lost_row(run, exc)
         fut.release()
         store.write_run(out, run, row)
