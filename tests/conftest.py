@@ -45,3 +45,14 @@ def dask_client():
     left = [" ".join(c.cmdline())[:100] for c in _children() if c.pid not in before]
     assert left == [], f"child processes left by the Dask cluster: {left}"
     assert _listening_ports() == [], f"listening ports left: {_listening_ports()}"
+
+
+@pytest.fixture(scope="session")
+def paper_dir(tmp_path_factory):
+    """`mrctrl paper --out DIR` run once for the session: the end-to-end test of the paper and the checks of
+    its sections' files share it (each run takes a minute or more)."""
+    from mrctrl.cli import main
+
+    out = tmp_path_factory.mktemp("paper") / "paper"
+    assert main(["paper", "--out", str(out), "--quiet"]) == 0
+    return out

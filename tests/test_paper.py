@@ -4,13 +4,10 @@ import re
 
 import pytest
 
-from mrctrl.cli import main
-
 
 @pytest.mark.slow
-def test_paper_job_end_to_end(tmp_path):
-    out = tmp_path / "paper"
-    assert main(["paper", "--out", str(out), "--quiet"]) == 0
+def test_paper_job_end_to_end(paper_dir):
+    out = paper_dir
     index = (out / "index.md").read_text()
     headings = re.findall(r"^## (\d+)\. (.*)$", index, flags=re.M)
     assert [int(n) for n, _ in headings] == [1, 2, 3, 4]
