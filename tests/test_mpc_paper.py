@@ -77,3 +77,22 @@ def test_paper_section_shows_the_spread_of_a_campaign(paper_dir):
             line.startswith("| tangential 20° |")]
     assert len(rows) == 12 and f"/{CAMPAIGN_SEEDS} [" in rows[0]
     assert "ranks" in md and "mrctrl campaign report campaigns/spread" in md
+
+
+@pytest.mark.parametrize("custom", [False, True])
+def test_the_sections_campaign_specs_load_and_name_the_sections_airframes(tmp_path, custom):
+    """Cheap: the two specs the section writes (presets for the paper's Hexa X, airframe files otherwise)."""
+    from controllers.campaign import load_spec
+    from controllers.mpc.paper import _airframes, _campaign_specs
+    from mrctrl import airframes
+
+    base = airframes.get("hexa_x", tilt_deg=10, scheme="radial", mass=2.0) if custom else None
+    paths = _campaign_specs(base, tmp_path)
+    realism, spread = load_spec(paths["realism"]), load_spec(paths["spread"])
+    expected = [af for _, af in _airframes(base)]
+    assert [a.airframe for a in spread.airframes] == expected
+    assert [a.airframe for a in realism.airframes] == expected[-1:]
+    assert len(realism.runs()) == len(REALISM_CONTROLLERS) * len(REALISM_ARMS)
+    assert len(spread.runs()) == CAMPAIGN_SEEDS * len(expected) * 3 * 2
+    uses_files = all(a.file is not None for a in spread.airframes)
+    assert uses_files == custom and (tmp_path / "airframes").is_dir() == custom

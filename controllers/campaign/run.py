@@ -10,8 +10,8 @@ Dask cluster (an embedded ``LocalCluster`` of processes, an existing cluster by 
   shared cache of :mod:`mrctrl.codegen` (safe with concurrent writers); workers of a remote cluster without a
   shared cache build their own on first use.
 * A worker that dies (killed, out of memory, segfault) is restarted by its nanny and its runs are rescheduled
-  by Dask; a run that was on ``distributed.scheduler.allowed-failures`` (default 3) dying workers is recorded
-  as ``worker_died``.
+  by Dask; a run whose worker died more than ``distributed.scheduler.allowed-failures`` times (default 3:
+  a run that crashes its worker does not kill workers forever) is recorded as ``worker_died``.
 * Resume: runs whose file verifies are skipped (``executed: 0`` on a second call); failed runs (``error``,
   ``worker_died``) are re-run only with ``retry_failed``; corrupt or stale files are redone.
 * Ctrl-C: :class:`CampaignInterrupted` (a ``KeyboardInterrupt``) with the number of runs saved; the cluster
