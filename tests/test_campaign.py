@@ -238,6 +238,25 @@ def test_ctrl_c_saves_the_finished_runs_and_exits_130(tmp_path, monkeypatch, cap
     assert "interrupted: 3/4 runs saved" in capsys.readouterr().err
 
 
+def test_ctrl_c_on_a_cluster_cancels_the_remaining_runs(dask_client, tmp_path, monkeypatch):
+    (tmp_path / "spec.toml").write_text(HOVER)
+    real, calls = campaign_run.store.write_run, []
+
+    def interrupted_second(out, run, row):
+        calls.append(run.key)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(out, run, row)
+
+    monkeypatch.setattr(campaign_run.store, "write_run", interrupted_second)
+    with pytest.raises(CampaignInterrupted, match="1/4 runs saved"):
+        run_campaign(tmp_path / "spec.toml", tmp_path / "out", client=dask_client, progress=False)
+    deadline = time.monotonic() + 30
+    while any(dask_client.processing().values()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(dask_client.processing().values())  # nothing left running on the shared cluster
+
+
 def test_the_report_numbers_are_the_tables(campaign, tmp_path):
     folder, result = campaign
     df = pd.read_parquet(result.results)

@@ -3,7 +3,9 @@
 * ```python blocks are executed (each on its own);
 * ```bash blocks are run line by line: ``mrctrl ...`` through the console script's ``main`` (exit code 0, or the
   code named by a trailing ``# exit N`` comment), ``pip install ...`` is what CI itself does and is skipped, and
-  ``python -m pytest`` is the suite itself (``test_repository`` checks it is what ``.ci/run`` runs);
+  ``python -m pytest`` is the suite itself (``test_repository`` checks it is what ``.ci/run`` runs), and
+  ``mrctrl paper --out DIR`` is the session's paper run (the ``paper_dir`` fixture: the same command with
+  ``--quiet``, shared with tests/test_paper.py) copied to DIR rather than a second run of a minute or more;
 * ```toml blocks whose first line is ``# FILE.toml`` are written to that file before every block runs (so a
   command can use them), and must load: an airframe file with ``load_airframe``, a plant file with ``load_plant``,
   a campaign spec (it has ``seeds``) with ``controllers.campaign.load_spec``;
@@ -80,7 +82,7 @@ def test_the_readme_has_blocks_of_every_kind():
 
 
 @pytest.mark.parametrize(("lineno", "lang", "body"), _params())
-def test_readme_block_runs(tmp_path, monkeypatch, capsys, lineno, lang, body):
+def test_readme_block_runs(tmp_path, monkeypatch, capsys, request, lineno, lang, body):
     assert lang in ("python", "bash", "toml", "text"), (
         f"README.md:{lineno}: fence language {lang!r}; use python, bash, toml (tested) or text (not run)")
     monkeypatch.chdir(tmp_path)
@@ -90,12 +92,14 @@ def test_readme_block_runs(tmp_path, monkeypatch, capsys, lineno, lang, body):
     if lang == "python":
         exec(compile(body, f"<README.md:{lineno}>", "exec"), {"__name__": "__readme__"})
     elif lang == "bash":
-        _run_bash(lineno, body)
+        _run_bash(lineno, body, request)
     elif lang == "toml":
         _check_toml(lineno, body, tmp_path)
 
 
-def _run_bash(lineno: int, body: str) -> None:
+def _run_bash(lineno: int, body: str, request: pytest.FixtureRequest) -> None:
+    import shutil
+
     from mrctrl.cli import main
 
     ran = 0
@@ -105,6 +109,11 @@ def _run_bash(lineno: int, body: str) -> None:
         if argv[:3] == ["python", "-m", "pytest"]:
             continue
         assert argv[0] == "mrctrl", f"README.md:{lineno}: only mrctrl commands are run here, got {argv}"
+        rest = [a for a in argv[2:] if a != "--quiet"]
+        if argv[1:2] == ["paper"] and len(rest) == 2 and rest[0] == "--out" and expected == 0:
+            shutil.copytree(request.getfixturevalue("paper_dir"), rest[1])  # that run exited 0
+            ran += 1
+            continue
         try:
             code = main(argv[1:])
         except SystemExit as exc:  # argparse: --help, --version, usage errors

@@ -290,7 +290,7 @@ def _lost_row(run: CampaignRun, exc: BaseException | None) -> dict[str, Any]:
 
 def _execute_dask(client: Any, todo: list[CampaignRun], out: Path, rows: dict[str, dict[str, Any]],
                   bar: Any) -> None:
-    from distributed import as_completed, wait
+    from distributed import wait
 
     client.register_plugin(WarmUp())
     wait([client.submit(prime, group, pure=False) for group in _prime_groups(todo)])
@@ -301,6 +301,19 @@ def _execute_dask(client: Any, todo: list[CampaignRun], out: Path, rows: dict[st
         fut = client.submit(run_one, run, key=f"{run.key}-{token}", pure=False)
         by_key[fut.key] = run
         futures.append(fut)
+    try:
+        _collect(futures, by_key, out, rows, bar)
+    except KeyboardInterrupt:  # a long-lived (remote, or given) cluster must not go on with the runs
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        raise
+
+
+def _collect(futures: list[Any], by_key: dict[str, CampaignRun], out: Path, rows: dict[str, dict[str, Any]],
+             bar: Any) -> None:
+    """Write each run's file as its future completes."""
+    from distributed import as_completed
+
     for fut, res in as_completed(futures, with_results=True, raise_errors=False):
         run = by_key[fut.key]
         if fut.status == "finished":
