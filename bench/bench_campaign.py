@@ -20,7 +20,6 @@ Run by hand:  python bench/bench_campaign.py [--duration 4] [--seeds 4] [--repea
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import tempfile
 import time
@@ -136,18 +135,20 @@ def main(argv=None) -> int:
                           f"{1e3 * o['run_wall_mean']:.1f} ms): {1e3 * per_run:.2f} ms per run; foreign CPU "
                           f"{o['foreign_cpu']:.2f} s", flush=True)
                 k += 1
-    ratios = [60 * b["runs"] / b["wall"] / (60 * a_["runs"] / a_["wall"]) for a_, b in zip(results[1], results[2],
-                                                                                              strict=True)]
-    mean_run = statistics.mean(r["run_wall_mean"] for rs in results.values() for r in rs)
-    one = max(60 * r["runs"] / r["wall"] for r in results[1])
-    two = max(60 * r["runs"] / r["wall"] for r in results[2])
-    per_run = min(o for o, _ in overhead)
     print()
-    print(f"throughput (best): 1 worker {one:.1f} runs/min, 2 workers {two:.1f} runs/min; paired ratios "
-          f"{', '.join(f'{x:.2f}' for x in ratios)} (target >= 1.7)")
-    print(f"overhead per run (best of {len(overhead)}): {1e3 * per_run:.2f} ms = {100 * per_run / mean_run:.2f} % of "
-          f"the mean wall time of a {a.duration:g} s run ({mean_run:.3f} s; target < 5 %), "
-          f"{100 * per_run / 4.0:.3f} % of 4 s of wall time")
+    pairs = []
+    for one, two, (per_run, _) in zip(results[1], results[2], overhead, strict=True):
+        rate1, rate2 = 60 * one["runs"] / one["wall"], 60 * two["runs"] / two["wall"]
+        mean_run = two["run_wall_mean"]
+        foreign = one["foreign_cpu"] + two["foreign_cpu"]
+        pairs.append((foreign, rate1, rate2, per_run, mean_run))
+        print(f"pair: 1 worker {rate1:.1f} runs/min, 2 workers {rate2:.1f} runs/min, ratio {rate2 / rate1:.2f} "
+              f"(target >= 1.7); overhead {1e3 * per_run:.2f} ms per run = {100 * per_run / mean_run:.2f} % of the "
+              f"mean wall time of a {a.duration:g} s run ({mean_run:.3f} s; target < 5 %); foreign CPU {foreign:.2f} s")
+    foreign, rate1, rate2, per_run, mean_run = min(pairs)
+    print(f"quietest pair (foreign CPU {foreign:.2f} s): ratio {rate2 / rate1:.2f}, overhead "
+          f"{100 * per_run / mean_run:.2f} % of a {a.duration:g} s run, {100 * per_run / 4.0:.3f} % of 4 s of "
+          "wall time")
     by = results[2][-1]["df"].groupby("controller")["wall_time"].mean()
     print("mean run wall time by controller (2 workers): " + ", ".join(f"{c} {v:.3f} s" for c, v in by.items()))
     return 0

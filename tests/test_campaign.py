@@ -23,6 +23,7 @@ from controllers.campaign import COLUMNS, CampaignInterrupted, CampaignStatus, l
 from controllers.campaign import run as campaign_run
 from controllers.tracking import TrackingMetrics, load_metrics, run_scenario
 from mrctrl.cli import main
+from mrctrl.errors import InputError
 from mrctrl.outcome import Outcome
 from mrctrl.statistics import wilson_interval
 
@@ -255,6 +256,21 @@ def test_ctrl_c_on_a_cluster_cancels_the_remaining_runs(dask_client, tmp_path, m
     while any(dask_client.processing().values()) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not any(dask_client.processing().values())  # nothing left running on the shared cluster
+
+
+def test_a_campaign_on_a_running_cluster_by_its_scheduler_address(dask_client, tmp_path, capsys):
+    """--scheduler: a second client on the session's cluster (its workers' mrctrl version is checked)."""
+    (tmp_path / "spec.toml").write_text(HOVER)
+    address = dask_client.scheduler.address
+    assert address.startswith("tcp://127.0.0.1:")
+    assert main(["campaign", "run", str(tmp_path / "spec.toml"), "--out", str(tmp_path / "out"), "--scheduler",
+                 address, "--json", "--quiet"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["executed"], summary["workers"], summary["status"]) == (4, 2, "completed")
+    assert len(dask_client.scheduler_info()["workers"]) == 2  # the cluster is left running
+    with pytest.raises(InputError, match="--scheduler must be a scheduler address"):
+        run_campaign(tmp_path / "spec.toml", tmp_path / "o2", scheduler=" ")
+    assert not (tmp_path / "o2").exists()  # refused before anything is written
 
 
 def test_the_report_numbers_are_the_tables(campaign, tmp_path):

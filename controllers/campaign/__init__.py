@@ -13,6 +13,7 @@ from .run import (
     CampaignInterrupted,
     CampaignResult,
     CampaignStatus,
+    ClusterError,
     RunStatus,
     WarmUp,
     local_client,
@@ -25,6 +26,6 @@ from .store import COLUMNS, RESULTS_FILE, SPEC_FILE, table_schema
 
 __all__ = [
     "AXES", "COLUMNS", "CONTROLLER_NAMES", "RESULTS_FILE", "SPEC_FILE", "CampaignInterrupted", "CampaignResult",
-    "CampaignRun", "CampaignSpec", "CampaignStatus", "RunStatus", "WarmUp", "load_spec", "local_client",
+    "CampaignRun", "CampaignSpec", "CampaignStatus", "ClusterError", "RunStatus", "WarmUp", "load_spec", "local_client",
     "remote_client", "run_campaign", "run_one", "spec_differences", "table_schema",
 ]

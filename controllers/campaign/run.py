@@ -42,7 +42,7 @@ from typing import Any
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from mrctrl.errors import InputError
+from mrctrl.errors import InputError, MrctrlError
 from mrctrl.outcome import Outcome
 from mrctrl.output import mrctrl_version
 from mrctrl.progress import progress as progress_bar
@@ -108,6 +108,10 @@ class CampaignResult(Result):
                           "severity": self.status.severity.value, "message": self.message,
                           "worker_died": self.worker_died, "redone": self.redone, "outcomes": self.outcomes,
                           "wall_time": round(self.wall_time, 3), "workers": self.workers})
+
+
+class ClusterError(MrctrlError, RuntimeError):
+    """The embedded Dask cluster could not start (the message says why and what to do)."""
 
 
 class CampaignInterrupted(KeyboardInterrupt):
@@ -203,9 +207,16 @@ def local_client(workers: int | None = None) -> Iterator[Any]:
     cluster = client = None
     with quiet_dask():
         try:
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                   silence_logs=logging.CRITICAL)
+            try:
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                       silence_logs=logging.CRITICAL)
+            except RuntimeError as exc:
+                raise ClusterError(
+                    f"could not start a Dask LocalCluster of {n} worker processes ({exc}). The workers are started "
+                    "with 'spawn', which re-imports the main module: a script must run the campaign under "
+                    "`if __name__ == \"__main__\":` and cannot be read from stdin; workers=0 runs in this process"
+                ) from exc
             client = Client(cluster)
             client.wait_for_workers(n)
             yield client
@@ -380,6 +391,8 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path, *, client: An
     if sum(x is not None for x in (client, workers, scheduler)) > 1:
         raise InputError("give at most one of client, workers and scheduler (--workers / --scheduler)")
     n_workers = _workers(workers)
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+        raise InputError(f"--scheduler must be a scheduler address such as tcp://HOST:8786, got {scheduler!r}")
     folder = store.open_folder(out, spec, force)
     runs = spec.runs()
     rows: dict[str, dict[str, Any]] = {}
