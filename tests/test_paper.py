@@ -5,18 +5,16 @@ from pathlib import Path
 
 import pytest
 
-from mrctrl.cli import main
-
 README_MAIN_COMMAND = "pip install . && mrctrl paper --out paper"
-"""The README's first set-up command; tests/test_readme.py leaves its run to this test."""
+"""The README's first set-up command; tests/test_readme.py leaves its run to this test (the session's paper run,
+the ``paper_dir`` fixture of conftest.py, is that command with ``--quiet``)."""
 
 
 @pytest.mark.slow
-def test_paper_job_end_to_end(tmp_path):
+def test_paper_job_end_to_end(paper_dir):
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert f"```bash\n{README_MAIN_COMMAND}\n```" in readme
-    out = tmp_path / "paper"
-    assert main(["paper", "--out", str(out)]) == 0
+    out = paper_dir
     index = (out / "index.md").read_text()
     headings = re.findall(r"^## (\d+)\. (.*)$", index, flags=re.M)
     assert [int(n) for n, _ in headings] == [1, 2, 3, 4, 5, 6]

@@ -12,6 +12,7 @@ This package sits on top of the three packages: it is the only place that import
     mrctrl design --rotors 6 --out DIR
     mrctrl export px4 --out FILE.params | mrctrl export c --allocator --out DIR
     mrctrl import px4 FILE.params --out AIRFRAME.toml
+    mrctrl campaign run SPEC.toml --out DIR | mrctrl campaign report DIR
 """
 
 from __future__ import annotations
@@ -21,9 +22,9 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import MrctrlError
-from . import allocate, design, export, import_px4, info, paper, report, simulate, track
+from . import allocate, campaign, design, export, import_px4, info, paper, report, simulate, track
 
-COMMANDS = (info, simulate, paper, report, allocate, track, design, export, import_px4)
+COMMANDS = (info, simulate, paper, report, allocate, track, campaign, design, export, import_px4)
 """The command modules, in the order of ``mrctrl --help``."""
 
 
