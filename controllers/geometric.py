@@ -27,7 +27,14 @@ Which law, and the rule that decides (``mode="auto"``): the core's actuation ver
       threshold, e.g. a tangentially tilted hexarotor). The desired attitude is the reference's (level at the
       reference yaw for every reference of :mod:`mrctrl.references`), ``w_d`` its body rates (``w_d_dot``
       taken as 0: the references here have constant rates), and the body force is commanded directly:
-      ``wrench = [R^T f, tau]``. The vehicle translates without tilting.
+      ``wrench = [R^T f, tau]``. The vehicle translates without tilting -- as long as it can: the rotors give
+      only the core's ``Capability.lateral_force`` sideways at level attitude (18 % of the weight on the 20 deg
+      tangential Hexa X), and a larger demand (a strong gust's drag) would saturate them. When the lateral part
+      ``h`` of ``f`` in the reference attitude exceeds ``L = lateral_force_share * lateral_force``, the desired
+      attitude tilts its body Z axis toward ``h`` (at most ``max_tilt``) by just the angle that brings the
+      lateral part back to ``L``: ``theta = atan2(|h|, f_z) - asin(L / |f|)``, continuous in the demand and zero
+      below ``L`` (:func:`controllers.targets.relieved_attitude`, shared with the LQR's targets); the rest of
+      the force is vectored, as a flat vehicle would.
     * **thrust vectoring** otherwise (flat multirotors, tilted quadrotors, the paper's radial tilt, whose
       lateral force at zero moment is a fraction of a percent of the weight): the classic law. The desired
       body Z axis is ``b3_d = f / |f|`` (its tilt limited to ``max_tilt``) at the reference heading, the
@@ -89,6 +96,7 @@ from .common import (
 )
 from .compiled_loop import all_finite, build_law
 from .observer import DisturbanceObserver, ObserverConfig, make_observer
+from .targets import relieved_attitude
 
 MODES: tuple[str, ...] = ("auto", "full_pose", "thrust_vectoring")
 
@@ -135,8 +143,11 @@ class GeometricGains:
         velocity: k_v per E axis [1/s].
         attitude: k_R per B axis [1/s^2] (torque = J k_R e_R).
         angular_rate: k_w per B axis [1/s] (torque = J k_w e_w).
-        max_tilt: largest angle between the desired body Z axis and Z_E in thrust vectoring [rad],
-            in (0, pi/2).
+        max_tilt: largest angle between the desired body Z axis and Z_E in thrust vectoring, and largest tilt
+            of the full-pose law's lateral relief [rad], in (0, pi/2).
+        lateral_force_share: full pose only: the share of the airframe's lateral force at zero moment
+            (:attr:`mrctrl.capability.Capability.lateral_force`) the law asks of the rotors at the reference
+            attitude before it tilts toward the demand (module docstring), > 0; ``math.inf`` never tilts.
     The defaults match the LQR baseline's translational bandwidth (about 3 rad/s, damping 0.9) with an
     attitude loop about four times faster (12 rad/s, damping 1).
     """
@@ -146,6 +157,7 @@ class GeometricGains:
     attitude: Any = (144.0, 144.0, 144.0)
     angular_rate: Any = (24.0, 24.0, 24.0)
     max_tilt: float = math.radians(45.0)
+    lateral_force_share: float = 0.8
 
     def __post_init__(self) -> None:
         for name in ("position", "velocity", "attitude", "angular_rate"):
@@ -154,6 +166,11 @@ class GeometricGains:
         if isinstance(tilt, bool) or not isinstance(tilt, (int, float)) or not (0.0 < tilt < math.pi / 2):
             raise InputError(f"GeometricGains.max_tilt must be in (0, pi/2) rad, got {tilt!r}")
         object.__setattr__(self, "max_tilt", float(tilt))
+        share = self.lateral_force_share
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not share > 0:
+            raise InputError(f"GeometricGains.lateral_force_share must be a number > 0 (math.inf: never tilt), "
+                             f"got {share!r}")
+        object.__setattr__(self, "lateral_force_share", float(share))
 
 
 # --------------------------------------------------------------------------------------------- output
@@ -213,6 +230,8 @@ class GeometricController:
         self._kx, self._kv = np.array(self.gains.position), np.array(self.gains.velocity)
         self._kR, self._kw = np.array(self.gains.attitude), np.array(self.gains.angular_rate)
         self._w_hover = hover_wrench(airframe)
+        self.lateral_limit = self.gains.lateral_force_share * cap.lateral_force
+        """L [N]: the full-pose law's lateral force at the reference attitude before it tilts (module docstring)."""
         self._last_command: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -260,7 +279,9 @@ class GeometricController:
         f = required_force(self.airframe, acc[k] + feedback, vel[k], eul[k], d_hat[0:3])[0]
 
         if not vectoring:
-            R_d = rotation_matrix(*eul[0])
+            R_d = rotation_matrix(*(eul[0] if math.isinf(self.lateral_limit) else
+                                    relieved_attitude(eul[0:1], f[None, :], self.lateral_limit,
+                                                      self.gains.max_tilt)[0]))
             w_d = np.asarray(ref.body_rates[0], dtype=float)
             w_d_dot = np.zeros(3)  # every reference here has constant body rates
             body_force = R.T @ f
@@ -301,6 +322,7 @@ class GeometricController:
         af, J = self.airframe, ca.DM(self._inertia)
         kx, kv, kR, kw = (ca.DM(g) for g in (self._kx, self._kv, self._kR, self._kw))
         max_tilt = self.gains.max_tilt
+        limit = self.lateral_limit
 
         def desired(force_rows: Any, yaw: Any) -> list[Any]:
             eul = thrust_attitude(force_rows, yaw, max_tilt)
@@ -320,7 +342,8 @@ class GeometricController:
             feedback = -kx * (y[0:3] - pos[k, :].T) - kv * (y[7:10] - vel[k, :].T)
             f = required_force(af, acc[k, :] + feedback.T, vel[k, :], eul[k, :], d_hat[0:3])[0, :].T
             if not vectoring:
-                R_d = rotation_matrix(eul[0, 0], eul[0, 1], eul[0, 2])
+                att = eul[0:1, :] if math.isinf(limit) else relieved_attitude(eul[0:1, :], f.T, limit, max_tilt)
+                R_d = rotation_matrix(att[0, 0], att[0, 1], att[0, 2])
                 w_d, w_d_dot = rates.T, ca.DM.zeros(3)
                 body_force = ca.mtimes(R.T, f)
             else:
@@ -355,7 +378,7 @@ class GeometricController:
             return ca.logic_and(all_finite(y), ca.norm_2(y[3:7]) > 1e-9)
 
         name = "se3_" + ("vectoring" if vectoring else "full_pose")
-        key = (self.airframe, h, self.mode, self.gains, self._inertia.tobytes())
+        key = (self.airframe, h, self.mode, self.gains, self._inertia.tobytes(), self.lateral_limit)
         return build_law(self, name, key, wrench_law, 39 if vectoring else 15, reference, valid_state)
 
 

@@ -16,8 +16,9 @@ Control law (every ``period``)
     errors expressed in the reference-yaw frame, in which the linearisation holds). ``x_target`` and
     ``w_target`` are the disturbance-consistent target of :mod:`controllers.targets` (the same the NMPC
     uses): the reference and the wrench that holds it given the reference acceleration, the drag and the
-    observer's estimate (a thrust-vectoring target leans along the required force; at rest without
-    disturbance, level hover). Then ``u = allocator(w)``.
+    observer's estimate (a thrust-vectoring target leans along the required force; a full-pose target keeps
+    the reference attitude up to ``lateral_force_share`` of the airframe's lateral force and tilts for the
+    rest; at rest without disturbance, level hover). Then ``u = allocator(w)``.
 
 Allocator
     :class:`controllers.allocation.QPAllocator` (bounded least squares, loop-safe) by default;
@@ -109,6 +110,10 @@ class LQRController:
         observer: :class:`~controllers.observer.DisturbanceObserver`, ObserverConfig, True (default: the
             default observer, as in ``mrctrl track``) or None/False (none).
         authority_threshold: the actuation verdict's threshold (:func:`mrctrl.capability.capability`).
+        lateral_force_share: full pose only: the share of the airframe's lateral force at zero moment
+            (:attr:`mrctrl.capability.Capability.lateral_force`) the target asks at the reference attitude
+            before it tilts toward the demand (:func:`controllers.targets.relieved_attitude`), > 0;
+            ``math.inf`` never tilts.
 
     ``full_pose`` tells which law the verdict chose (module docstring).
     """
@@ -116,8 +121,11 @@ class LQRController:
     def __init__(self, airframe: Airframe, reference: Any = None, period: float = 0.01,
                  weights: LQRWeights | None = None, allocator: Allocator | None = None,
                  observer: DisturbanceObserver | ObserverConfig | bool | None = True,
-                 authority_threshold: float | None = None) -> None:
+                 authority_threshold: float | None = None, lateral_force_share: float = 0.8) -> None:
         self.period, self.reference = check_controller_arguments(airframe, period, reference)
+        share = lateral_force_share
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not share > 0:
+            raise InputError(f"lateral_force_share must be a number > 0 (math.inf: never tilt), got {share!r}")
         self.airframe = airframe
         self.weights = LQRWeights() if weights is None else weights
         if not isinstance(self.weights, LQRWeights):
@@ -141,7 +149,9 @@ class LQRController:
         self.K = np.asarray(K)
         self.cost_to_go = np.asarray(S)
         self._w_hover = hover_wrench(airframe)
-        self._target = TargetGenerator(airframe, self.period, authority_threshold=authority_threshold)
+        limit = float(share) * cap.lateral_force if self.full_pose else math.inf
+        self._target = TargetGenerator(airframe, self.period, authority_threshold=authority_threshold,
+                                       lateral_limit=limit if limit > 0 else math.inf)
         self._last_command: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -211,5 +221,5 @@ class LQRController:
 
         name = "lqr_" + ("full_pose" if self.full_pose else "vectoring")
         key = (self.airframe, self.period, self.K.tobytes(), self.full_pose, target.full_pose, target._max_tilt,
-               target._dt)
+               target._dt, target.lateral_limit)
         return build_law(self, name, key, wrench_law, 15, reference, all_finite)

@@ -8,7 +8,11 @@ the reference acceleration, velocity and the disturbance estimate d = [F (E), ta
 ``f`` of :func:`mrctrl.flatness.required_force`, and then, by the core's actuation verdict
 (:attr:`mrctrl.capability.Capability.full_pose`):
 
-* **full pose** (fully actuated): keep the reference attitude; the wrench target is [R_ref^T f, -tau];
+* **full pose** (fully actuated): keep the reference attitude; the wrench target is [R_ref^T f, -tau]. With a
+  finite ``lateral_limit`` L [N] (the LQR's and the SE(3) law's: a share of the core's
+  ``Capability.lateral_force``), a sample whose lateral force in the reference attitude exceeds L gets the
+  attitude of :func:`relieved_attitude` instead, tilted toward the demand just enough to bring the lateral
+  part back to L (a strong gust's drag would otherwise saturate the rotors at level attitude);
 * **thrust vectoring** (under-actuated or effectively under-actuated, e.g. a flat hexarotor or the paper's
   radial tilt): the attitude target turns the body Z axis along f at the reference yaw
   (:func:`mrctrl.flatness.thrust_attitude`, tilt limited to ``max_tilt``), its body rates follow by
@@ -21,6 +25,7 @@ attitude, i.e. the plain tracking problem.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import casadi as ca
@@ -30,10 +35,33 @@ from mrctrl.airframe import Airframe
 from mrctrl.arrays import CASADI, clip, gradient_rows, is_symbolic, namespace
 from mrctrl.capability import capability
 from mrctrl.conventions import body_rates_from_euler_rates, rotate
+from mrctrl.errors import InputError
 from mrctrl.flatness import limit_tilt, required_force, thrust_attitude
 
 DEFAULT_MAX_TILT: float = float(np.radians(45.0))
 """Largest tilt of a thrust-vectoring attitude target [rad] unless a controller sets its own."""
+
+_TINY = 1e-12
+
+
+def relieved_attitude(euler: Any, force: Any, lateral_limit: float, max_tilt: float) -> Any:
+    """ZYX angles (M, 3) [rad] of the full-pose attitude that asks at most ``lateral_limit`` [N] of lateral
+    force: for each row, the reference attitude ``euler`` (M, 3) where the lateral part ``h`` of ``force``
+    (M, 3) [N, in E] expressed in that attitude is at most the limit; beyond it, the body Z axis tilted from
+    the reference's toward ``h`` by ``theta = atan2(|h|, f_z) - asin(L / |f|)`` (at most ``max_tilt`` [rad]),
+    the angle after which the lateral part in the tilted attitude is L, at the reference heading
+    (:func:`mrctrl.flatness.thrust_attitude`). ``theta`` is continuous in the demand and zero up to L.
+    numpy arrays or CasADi matrices (:mod:`mrctrl.arrays`)."""
+    xp = namespace(euler, force)
+    fb = rotate(euler, force, transpose=True)
+    fx, fy, fz = (xp.col(fb, i) for i in range(3))
+    lateral = xp.sqrt(fx * fx + fy * fy)
+    norm = xp.sqrt(lateral * lateral + fz * fz)
+    theta = xp.atan2(lateral, fz) - xp.asin(xp.fmin(1.0, lateral_limit / xp.fmax(norm, _TINY)))
+    theta = xp.where(lateral > lateral_limit, clip(xp, theta, 0.0, max_tilt), 0.0 * theta)
+    scale = xp.sin(theta) / xp.fmax(lateral, _TINY)
+    axis = rotate(euler, xp.columns(fx * scale, fy * scale, xp.cos(theta)))
+    return thrust_attitude(axis, xp.col(euler, 2), max_tilt)
 
 
 class TargetGenerator:
@@ -43,14 +71,19 @@ class TargetGenerator:
         airframe: the vehicle.  dt: time between consecutive samples [s] (to difference the attitude target).
         u_lower, u_upper: (n,) bounds of the input targets, in the units of ``u_scale``; default: the rotor
             limits.  u_scale: the input targets are returned in units of u_scale (1: rad^2/s^2).
-        max_tilt: largest tilt of a thrust-vectoring attitude target [rad].
+        max_tilt: largest tilt of a thrust-vectoring attitude target (and of a relieved full-pose one) [rad].
         authority_threshold: the verdict's threshold (:func:`mrctrl.capability.capability`).
+        lateral_limit: full pose only: the lateral force [N] above which the attitude target tilts
+            (:func:`relieved_attitude`); ``math.inf`` (default) keeps the reference attitude.
     """
 
     def __init__(self, airframe: Airframe, dt: float, *, u_lower: np.ndarray | None = None,
                  u_upper: np.ndarray | None = None, u_scale: float = 1.0, max_tilt: float = DEFAULT_MAX_TILT,
-                 authority_threshold: float | None = None) -> None:
+                 authority_threshold: float | None = None, lateral_limit: float = math.inf) -> None:
         cap = capability(airframe, authority_threshold)
+        if isinstance(lateral_limit, bool) or not isinstance(lateral_limit, (int, float)) or not lateral_limit > 0:
+            raise InputError(f"lateral_limit must be a force > 0 [N] (math.inf: never tilt), got {lateral_limit!r}")
+        self.lateral_limit = float(lateral_limit)
         self.airframe = airframe
         self.full_pose = cap.full_pose
         self._alloc = cap.pseudo_inverse / u_scale  # wrench -> input in units of u_scale
@@ -82,8 +115,15 @@ class TargetGenerator:
         ones = np.ones(m) if not xp.symbolic else ca.DM.ones(m, 1)
         torque = [-disturbance[3 + i] * ones for i in range(3)]
         if self.full_pose:
-            force_b = rotate(refs[:, 3:6], f, transpose=True)
-            states = refs if xp.symbolic else np.array(refs, dtype=float)
+            if math.isinf(self.lateral_limit):
+                force_b = rotate(refs[:, 3:6], f, transpose=True)
+                states = refs if xp.symbolic else np.array(refs, dtype=float)
+                return states, xp.columns(*[xp.col(force_b, i) for i in range(3)], *torque)
+            # the body-rate targets stay the reference's (the relief's own rate is not fed forward)
+            attitude = relieved_attitude(refs[:, 3:6], f, self.lateral_limit, self._max_tilt)
+            force_b = rotate(attitude, f, transpose=True)
+            states = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
+                                *[xp.col(refs, i) for i in range(6, 12)])
             return states, xp.columns(*[xp.col(force_b, i) for i in range(3)], *torque)
         attitude = thrust_attitude(f, xp.col(refs, 5), self._max_tilt)
         rates = gradient_rows(xp, attitude, self._dt) if m > 1 else xp.zeros_like(attitude)

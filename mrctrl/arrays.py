@@ -61,14 +61,14 @@ def _ca_zeros_like(a: Any) -> Any:
 
 
 NUMPY = SimpleNamespace(
-    symbolic=False, sin=np.sin, cos=np.cos, tan=np.tan, atan2=np.arctan2, sqrt=np.sqrt, hypot=np.hypot,
+    symbolic=False, sin=np.sin, cos=np.cos, tan=np.tan, asin=np.arcsin, atan2=np.arctan2, sqrt=np.sqrt, hypot=np.hypot,
     fmax=np.maximum, fmin=np.minimum, floor=np.floor, where=_np_where, columns=_np_columns, col=_np_col,
     zeros_like=_np_zeros_like, vstack=np.vstack,
 )
 """The numpy namespace."""
 
 CASADI = SimpleNamespace(
-    symbolic=True, sin=ca.sin, cos=ca.cos, tan=ca.tan, atan2=ca.atan2, sqrt=ca.sqrt, hypot=ca.hypot,
+    symbolic=True, sin=ca.sin, cos=ca.cos, tan=ca.tan, asin=ca.asin, atan2=ca.atan2, sqrt=ca.sqrt, hypot=ca.hypot,
     fmax=ca.fmax, fmin=ca.fmin, floor=ca.floor, where=_ca_where, columns=_ca_columns, col=_ca_col,
     zeros_like=_ca_zeros_like, vstack=lambda rows: ca.vertcat(*rows),
 )
