@@ -156,7 +156,8 @@ class SymbolicAllocator:
                                 "allocator")
         qp = allocator.qp
         solver = qp.solver
-        f = getattr(solver, "function", None)
+        # the Function without the natively compiled allocation (a library of its own), generated into the loop
+        f = getattr(solver, "portable_function", None) or getattr(solver, "function", None)
         n = qp.problem.n
         if not isinstance(f, ca.Function) or f.n_in() != 1 or f.sparsity_out(0).numel() != n + 15:
             raise NotCompilable(f"the QP allocator's backend {qp.backend!r} has no CasADi Function of the fast "

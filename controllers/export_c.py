@@ -4,9 +4,10 @@
 ``lib<prefix>.a`` and the program ``allocate_cli``; nothing of Python is needed at run time. The
 computation is the one of :class:`controllers.allocation.QPAllocator` with the ``"fast"`` backend:
 
-* ``<prefix>_qp.c``: CasADi's C code generator applied to ``QPAllocator(...).solver.function`` itself --
-  the same graph (scaling, the DAQP QP or the priority sequence of QPs, clipping, the optimality
-  certificate, the achieved wrench) as the Python fast path, so the export follows the allocator.
+* ``<prefix>_qp.c``: CasADi's C code generator applied to ``QPAllocator(...).solver.portable_function`` (the
+  fast Function without its natively compiled part of :mod:`controllers.allocation.native`) -- the same graph
+  (scaling, the DAQP QP or the priority sequence of QPs, clipping, the optimality certificate, the achieved
+  wrench) as the Python fast path (to 1e-9 of hover), so the export follows the allocator.
 * DAQP: CasADi 3.8's ``daqp`` plugin is built from DAQP 0.5.1 (its shipped headers are those of the
   ``daqp==0.5.1`` sdist), so the export bundles that version's C sources, found by
   :func:`find_daqp_source` (a path, ``$MRCTRL_DAQP_SOURCE``, the mrctrl cache, or ``pip download`` of the
@@ -450,7 +451,7 @@ def export_allocator_c(airframe: Airframe, out_dir: str | os.PathLike[str], *, p
     daqp_files = _read_daqp(source)
     p = alloc.problem
     n = p.n
-    f = alloc.solver.function
+    f = alloc.solver.portable_function  # CasADi + DAQP only: generated into C as a whole
     if f.n_in() != 1 or f.size_in(0) != (6, 1) or f.n_out() != 1 or f.size_out(0) != (n + 15, 1):
         raise ExportError(f"QPAllocator's fast Function has an unexpected signature {f}: expected "
                           f"(wrench[6]) -> (out[{n + 15}]) = [u, achieved, certificate, violation, error, wrench]")

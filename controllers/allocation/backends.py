@@ -13,7 +13,12 @@
     tolerances; ``primal_tol`` is tightened from its default 1e-6 to 1e-12, because at 1e-6 it returned
     points up to 2e-7 of omega_max^2 outside the bounds, which clipping turned into errors of 3e-7 of the
     hover command on the bench set. Every QP in the Function is feasible by construction (generated C fails
-    the whole call on a QP DAQP does not solve). Warm starts: CasADi 3.8's daqp interface sets DAQP up and
+    the whole call on a QP DAQP does not solve). On redundant layouts without priorities (rings, octorotors,
+    flat layouts) the Function first calls the compiled C allocation of :mod:`.native` (the same computation,
+    the QPs solved by a Lawson-Hanson active-set method and a dual Newton projection, warm-started from the
+    request's own closed-form command) and runs the CasADi/DAQP path only when that has no certified answer;
+    :attr:`CasadiDaqpBackend.portable_function` is the Function without it (for C code generation).
+    Warm starts: CasADi 3.8's daqp interface sets DAQP up and
     frees it on every call (it ignores ``x0``/``lam_x0``), so no state is kept between calls: an answer does
     not depend on earlier requests. Iterations: not reported by CasADi's daqp interface (-1).
 ``"daqp"``, ``"osqp"``, ``"quadprog"``, ... (any name in ``qpsolvers.available_solvers``)
@@ -206,10 +211,12 @@ class CasadiDaqpBackend:
     name = FAST_BACKEND
 
     def __init__(self, problem: AllocationProblem, options: dict[str, Any] | None = None,
-                 compiled: bool = False) -> None:
+                 compiled: bool = False, native: bool = True) -> None:
         self.problem = problem
         self.compiled = bool(compiled)
         self._daqp_options = {**FAST_DAQP_OPTIONS, **(options or {})}
+        self._native = self._native_available() if native else False
+        self._portable: ca.Function | None = None
         n = problem.n
         # The buffers read/write these arrays in place: never rebind them.
         self.wrench_in = np.zeros(6)
@@ -231,8 +238,60 @@ class CasadiDaqpBackend:
     @property
     def function(self) -> ca.Function:
         """The Function of the call without slew limits: (wrench [N, N m]) -> out = [u (n), achieved (6),
-        certificate, violation, error, wrench (6)] (the layout of :class:`BackendSolution`, then the request)."""
+        certificate, violation, error, wrench (6)] (the layout of :class:`BackendSolution`, then the request).
+        With :attr:`native` it calls the compiled C solver of :mod:`.native` (a library of its own): to generate
+        C code of the allocation use :attr:`portable_function`."""
         return self._functions[False]
+
+    @property
+    def native(self) -> bool:
+        """True when unattainable requests on this redundant layout are solved by the compiled C solver of
+        :mod:`.native` (the DAQP levels only when it has no certified answer)."""
+        return self._native
+
+    @property
+    def portable_function(self) -> ca.Function:
+        """:attr:`function` without the native solver (CasADi and DAQP only, the same answers to 1e-9 of hover):
+        what can be generated into C (:mod:`controllers.export_c`, compiled closed loops)."""
+        if not self._native:
+            return self._functions[False]
+        if self._portable is None:
+            self._portable = self.build_function(False, native=False)
+        return self._portable
+
+    def _native_available(self) -> bool:
+        """Whether the compiled C allocation of :mod:`.native` applies: the redundant formulation (no priorities,
+        eps = 0, 0 < rank < working rotors) on layouts with ``weakest_direction`` >= :data:`PIVOTED_MIN_WEAKEST`
+        (its least squares use the columns of A directly), and a working C compiler."""
+        p = self.problem
+        if self.formulation != "redundant" or p.exact.rank == 0 or p.weakest_direction < PIVOTED_MIN_WEAKEST:
+            return False
+        from .native import native_function
+
+        return all(native_function(p.n, p.exact.k, p.exact.rank, slew) is not None
+                   for slew in ((False, True) if p.slew_x is not None else (False,)))
+
+    def _native_data(self) -> np.ndarray:
+        """The data input of the compiled allocation (the layout of ``native.c``)."""
+        from .native import solver_data
+
+        p, ex, n = self.problem, self.problem.exact, self.problem.n
+        r = ex.rank
+        working = list(ex.working)
+        Aw = np.array(ex.sqrt_weights)[:, None] * p.A[list(ex.rows)][:, working]
+        M = np.array(ex.U).T @ Aw
+        Ut = np.zeros((r, 6))
+        Ut[:, list(ex.rows)] = np.array(ex.U).T * np.array(ex.sqrt_weights)[None, :]
+        xp = p.x_pref[working]
+        Q = np.array(ex.Q)
+        wrow = np.zeros(6)
+        wrow[list(p.weighted_rows)] = 1.0
+        slew_x = np.zeros(n) if p.slew_x is None else p.slew_x
+        parts = [p.wrench_scale, [ex.request_limit, p.u_scale], p.x_min, p.x_max, slew_x, p.u_min, p.u_max,
+                 np.array(working, dtype=float), np.ravel(Ut, order="F"), xp - Q @ (Q.T @ xp),
+                 np.ravel(Q @ ex.T, order="F"), np.ravel(p.A, order="F"), p.weights, np.ravel(p.G, order="F"), p.g0,
+                 np.ravel(p.E, order="F"), wrow, solver_data(M, Q, xp, ex.T, p.tolerance)]
+        return np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in parts])
 
     @property
     def formulation(self) -> str:
@@ -563,8 +622,9 @@ class CasadiDaqpBackend:
                            [choose(ok_fast, *slow_args)])
 
     # ------------------------------------------------------------------ the Function
-    def build_function(self, slew: bool) -> ca.Function:
-        """The allocation as one CasADi Function: (wrench[, previous]) -> out (see :attr:`function`)."""
+    def build_function(self, slew: bool, native: bool = True) -> ca.Function:
+        """The allocation as one CasADi Function: (wrench[, previous]) -> out (see :attr:`function`); ``native``:
+        with the compiled C solver where :attr:`native` (False: CasADi and DAQP only)."""
         p, ex, n = self.problem, self.problem.exact, self.problem.n
         k, r = ex.k, ex.rank
         args = [ca.MX.sym("wrench", 6)] + ([ca.MX.sym("previous", n)] if slew else [])
@@ -600,8 +660,21 @@ class CasadiDaqpBackend:
             branch = ca.if_else(ok, ca.vertcat(x_s, 0, 0), ca.vertcat(seq[list(ex.working)], seq[n:]), True)
             xk, res = branch[:k], branch[k:]
         out = self._post(level0)(xk, res[0], res[1], w_s, lbx, ubx, args[0])
-        return ca.Function("allocation" + ("_slew" if slew else ""), args, [out],
-                           ["wrench", "previous"][: len(args)], ["out"])
+        name = "allocation" + ("_slew" if slew else "")
+        names = ["wrench", "previous"][: len(args)]
+        if not (native and self._native):
+            return ca.Function(name, args, [out], names, ["out"])
+        # the compiled C allocation (.native) first; this Function's CasADi/DAQP path when it has no certified answer
+        from .native import native_function
+
+        compiled = native_function(n, k, r, slew)
+        portable = ca.Function(name + "_daqp", args, [out], names, ["out"])
+        nat = ca.MX.sym("native", n + 16)
+        take = ca.Function(name + "_native_take", [nat, *args], [nat[:n + 15]])
+        other = ca.Function(name + "_native_else", [nat, *args], [portable(*args)])
+        either = ca.Function.conditional(name + "_native_or_daqp", [other, take], other)
+        nat_value = compiled(*args, ca.DM(self._native_data()))
+        return ca.Function(name, args, [either(nat_value[n + 15], nat_value, *args)], names, ["out"])
 
     def solve(self, wrench: np.ndarray, previous: np.ndarray | None) -> BackendSolution:
         """One buffered call (the allocator inlines the same steps on its hot path)."""
