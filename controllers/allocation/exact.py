@@ -51,7 +51,9 @@ so the least-squares objective has the identity Hessian in y, whatever the layou
 The branches are chosen inside the CasADi Function (short-circuit ``if_else``): an attainable request costs
 L1 and stage A, an unattainable one L1 and L2. None of these QPs keeps state between calls (CasADi 3.8's daqp
 interface sets DAQP up and frees it on every call, and DAQP's proximal iteration starts from zero), so an
-answer does not depend on earlier requests.
+answer does not depend on earlier requests. On layouts with ``weakest_direction`` >= 1e-3 the same lexicographic
+problem is first solved by the compiled C call of :mod:`.native` (a Lawson-Hanson L1 and a dual Newton projection,
+warm-started from x_S of the request itself); these QPs run only when it has no certified answer.
 
 Why not one QP with a weighted preference term (issue 12, item 4, suggested it). ``min 0.5 ||y - c||^2 +
 0.5 eps ||z - z_pref||^2`` in (y, z) is one definite QP, but it is not the lexicographic optimum: with f(y) the
