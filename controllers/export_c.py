@@ -4,9 +4,10 @@
 ``lib<prefix>.a`` and the program ``allocate_cli``; nothing of Python is needed at run time. The
 computation is the one of :class:`controllers.allocation.QPAllocator` with the ``"fast"`` backend:
 
-* ``<prefix>_qp.c``: CasADi's C code generator applied to ``QPAllocator(...).solver.function`` itself --
-  the same graph (scaling, the DAQP QP or the priority sequence of QPs, clipping, the optimality
-  certificate, the achieved wrench) as the Python fast path, so the export follows the allocator.
+* ``<prefix>_qp.c``: CasADi's C code generator applied to ``QPAllocator(...).solver.portable_function`` (the
+  fast Function without its natively compiled part of :mod:`controllers.allocation.native`) -- the same graph
+  (scaling, the DAQP QP or the priority sequence of QPs, clipping, the optimality certificate, the achieved
+  wrench) as the Python fast path (to 1e-9 of hover), so the export follows the allocator.
 * DAQP: CasADi 3.8's ``daqp`` plugin is built from DAQP 0.5.1 (its shipped headers are those of the
   ``daqp==0.5.1`` sdist), so the export bundles that version's C sources, found by
   :func:`find_daqp_source` (a path, ``$MRCTRL_DAQP_SOURCE``, the mrctrl cache, or ``pip download`` of the
@@ -76,6 +77,8 @@ EXPORT_FORMAT_VERSION: int = 1
 
 DAQP_VERSION: str = "0.5.1"
 """The DAQP release CasADi 3.8's daqp plugin is built from (its headers are identical to that sdist's)."""
+DAQP_SDIST_SHA256: str = "2e81a0bfa2f6e36e53c6fcc55d962c5b7f61d93a97909f6350c1fe26ce37af58"
+"""SHA-256 of PyPI's daqp-0.5.1.tar.gz: a downloaded sdist is kept only when it matches."""
 
 DAQP_HEADERS: tuple[str, ...] = ("api.h", "auxiliary.h", "bnb.h", "constants.h", "daqp.h", "daqp_prox.h",
                                  "factorization.h", "types.h", "utils.h")
@@ -113,8 +116,11 @@ def find_daqp_source(daqp_source: str | os.PathLike[str] | None = None, *, downl
     ``include/`` and ``src/``, or ``csrc/include`` and ``csrc/src``).
 
     Looked up in this order: ``daqp_source``; ``$MRCTRL_DAQP_SOURCE``; ``<mrctrl cache>/sources/``; else,
-    with ``download``, ``pip download daqp==0.5.1 --no-binary :all: --no-deps`` into that cache (PyPI; the
-    only network access, at export time). Raises :class:`ExportError` naming what was tried.
+    with ``download``, ``pip download daqp==0.5.1 --no-binary daqp --no-deps`` into that cache (the package index
+    pip is configured for; the only network access, at export time), kept only when its SHA-256 is the one of
+    the PyPI sdist (:data:`DAQP_SDIST_SHA256`). ``--no-binary daqp`` and not ``:all:``: pip prepares the sdist's
+    metadata, and with ``:all:`` it first builds setuptools and Cython from source (3 minutes here, against 8 s).
+    Raises :class:`ExportError` naming what was tried.
     """
     tried = []
     for cand in (daqp_source, os.environ.get("MRCTRL_DAQP_SOURCE") or None):
@@ -131,12 +137,15 @@ def find_daqp_source(daqp_source: str | os.PathLike[str] | None = None, *, downl
     tried.append(str(cached))
     if download:
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "pip", "download", f"daqp=={DAQP_VERSION}", "--no-binary", ":all:",
+            cmd = [sys.executable, "-m", "pip", "download", f"daqp=={DAQP_VERSION}", "--no-binary", "daqp",
                    "--no-deps", "--quiet", "-d", tmp]
             try:
                 proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
                 ok = proc.returncode == 0 and (Path(tmp) / _sdist_name()).exists()
                 detail = proc.stderr.strip()[-400:]
+                if ok:
+                    digest = hashlib.sha256((Path(tmp) / _sdist_name()).read_bytes()).hexdigest()
+                    ok, detail = digest == DAQP_SDIST_SHA256, f"sha256 {digest}, expected {DAQP_SDIST_SHA256}"
             except (OSError, subprocess.TimeoutExpired) as exc:
                 ok, detail = False, str(exc)
             if ok:
@@ -147,7 +156,7 @@ def find_daqp_source(daqp_source: str | os.PathLike[str] | None = None, *, downl
                 return cached
             tried.append(f"`{' '.join(cmd[2:])}` ({detail or 'failed'})")
     raise ExportError(f"DAQP {DAQP_VERSION} sources not found (tried: {'; '.join(tried)}). Get them with "
-                      f"`pip download daqp=={DAQP_VERSION} --no-binary :all: --no-deps -d DIR` and pass "
+                      f"`pip download daqp=={DAQP_VERSION} --no-binary daqp --no-deps -d DIR` and pass "
                       f"daqp_source=DIR/{_sdist_name()} (or set MRCTRL_DAQP_SOURCE)")
 
 
@@ -450,7 +459,7 @@ def export_allocator_c(airframe: Airframe, out_dir: str | os.PathLike[str], *, p
     daqp_files = _read_daqp(source)
     p = alloc.problem
     n = p.n
-    f = alloc.solver.function
+    f = alloc.solver.portable_function  # CasADi + DAQP only: generated into C as a whole
     if f.n_in() != 1 or f.size_in(0) != (6, 1) or f.n_out() != 1 or f.size_out(0) != (n + 15, 1):
         raise ExportError(f"QPAllocator's fast Function has an unexpected signature {f}: expected "
                           f"(wrench[6]) -> (out[{n + 15}]) = [u, achieved, certificate, violation, error, wrench]")

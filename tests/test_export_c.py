@@ -269,7 +269,7 @@ def test_static_daqp_workspace_solves_and_guards(built, tmp_path):
 def test_missing_daqp_source_is_explained(tmp_path, monkeypatch):
     monkeypatch.setenv("MRCTRL_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("MRCTRL_DAQP_SOURCE", raising=False)
-    with pytest.raises(ExportError, match=r"pip download daqp==0\.5\.1 --no-binary :all: --no-deps"):
+    with pytest.raises(ExportError, match=r"pip download daqp==0\.5\.1 --no-binary daqp --no-deps"):
         find_daqp_source(download=False)
     with pytest.raises(InputError, match="not a readable DAQP sdist"):
         bad = tmp_path / "daqp-0.5.1.tar.gz"

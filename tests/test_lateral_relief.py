@@ -61,11 +61,11 @@ def test_above_the_limit_the_lateral_part_in_the_tilted_attitude_is_the_limit(fo
         assert out[2] == pytest.approx(yaw, abs=1e-9)
         # the body Z axis tilted toward the demand, by theta
         z = rotation_matrix(*out)[:, 2]
-        assert math.acos(min(1.0, z[2])) == pytest.approx(theta, abs=1e-9)
+        assert math.atan2(math.hypot(z[0], z[1]), z[2]) == pytest.approx(theta, abs=1e-9)
         assert np.dot(z[:2], force[:2]) > 0
     elif lateral > limit:  # capped: tilted by max_tilt, more lateral force than the limit left
         z = rotation_matrix(*out)[:, 2]
-        assert math.acos(min(1.0, z[2])) == pytest.approx(MAX_TILT, abs=1e-9)
+        assert math.atan2(math.hypot(z[0], z[1]), z[2]) == pytest.approx(MAX_TILT, abs=1e-9)
         assert after > limit
 
 
