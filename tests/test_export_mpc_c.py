@@ -52,7 +52,10 @@ REFERENCE = FigureEight(period=6.0)  # the NMPCs of tests/test_mpc_step.py: thei
 RATE = 2e5  # rad^2/s^3: shapes a 2 m climb (tests/test_mpc_step.py's rate-limit case)
 CASES = {  # airframe, sampled reference from C, reference, other NMPC settings
     "flat": (airframes.default(), False, REFERENCE, {}),
-    "tangential20": (airframes.default(tilt_deg=20, scheme="tangential"), True, REFERENCE, {}),
+    "tangential20": (airframes.default(tilt_deg=20, scheme="tangential"), True, REFERENCE, {}),  # targets tilt
+    # the level full-pose targets (no lateral relief) ask more than the rotors give: hard QPs, HPIPM's 2nd attempt
+    "tangential20_level": (airframes.default(tilt_deg=20, scheme="tangential"), True, REFERENCE,
+                           {"lateral_force_share": None}),
     "radial20": (airframes.default(tilt_deg=20), False, REFERENCE, {}),  # the paper's case: effectively under-actuated
     "rate_limit": (airframes.default(tilt_deg=20, scheme="tangential"), False, Step(target=(0.0, 0.0, 2.0), time=0.0),
                    {"rate_limit": RATE}),  # the C side hands the previous command to the step
@@ -318,8 +321,8 @@ def test_no_allocation_inside_the_call_through_hpipm_and_blasfeo(built, loops, t
     steps) replayed in a program that counts allocations: none."""
     if not sys.platform.startswith("linux"):
         pytest.skip("the allocation counter relies on glibc")
-    export = built["tangential20"]
-    rows = loops["tangential20"]["rows"]
+    export = built["tangential20_level"]
+    rows = loops["tangential20_level"]["rows"]
     retries = sum(r["c"].second_attempt for r in rows)
     assert retries >= 1, "the loop no longer exercises HPIPM's second attempt: pick inputs that do"
     inputs = tmp_path / "inputs.txt"

@@ -158,3 +158,20 @@ def test_the_compiled_loop_applies_the_same_relief(kind):
     scale = np.maximum(np.abs(a.states).max(axis=0), 1e-3)
     assert np.max(np.abs(a.states - b.states) / scale) < 1e-9
     assert np.max(np.abs(a.omega_squared - b.omega_squared)) < 1e-9 * TANGENTIAL.omega_max**2
+
+
+def test_the_nmpc_targets_tilt_too_and_make_its_hover_offset_free():
+    """The NMPC's targets use the same rule (MPCConfig.lateral_force_share): with level targets the 10 m/s
+    wind's rotor drag cannot be held at level attitude, the targets are infeasible and the MPC settles 3 cm
+    off; with the relief the targets tilt and the hover is offset-free."""
+    from controllers.mpc import NMPC
+
+    plant = PlantModel(name="rotor-drag", aerodynamics=REALISTIC.aerodynamics)
+    final = {}
+    for share in (None, 0.8):
+        mpc = NMPC(TANGENTIAL, reference=Hover(), observer=True, lateral_force_share=share)
+        res = simulate(TANGENTIAL, 4.0, controller=mpc, wind=parse_wind_spec("steady:10,0,0", 0), plant=plant)
+        assert res.status is ExitStatus.COMPLETED
+        final[share] = float(np.linalg.norm(res.states[-1, 0:3]))
+    assert final[None] > 0.01
+    assert final[0.8] < 1e-3

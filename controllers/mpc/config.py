@@ -116,6 +116,10 @@ class MPCConfig:
         authority_threshold: the actuation verdict's threshold (:func:`mrctrl.capability.capability`;
             None = its default): the targets hold the full pose on a fully actuated airframe and vector
             the thrust otherwise.
+        lateral_force_share: full pose only: the share of the airframe's lateral force at zero moment
+            (:attr:`mrctrl.capability.Capability.lateral_force`) the targets ask at the reference attitude
+            before their attitude tilts toward the demand (:func:`controllers.targets.relieved_attitude`,
+            the LQR's and SE(3)'s rule); None keeps the reference attitude whatever the demand.
         recovery: what the real-time iterations (``"fast"``, ``"rti-dense"``) try, in this order, when a step's
             QP fails (not certified, infeasible, an exception, a non-finite plan) before applying the previous
             plan or the hover trim: a subset of :data:`RECOVERY_STAGES` (``"reseed"``: the RTI again from the
@@ -142,6 +146,7 @@ class MPCConfig:
     compile: bool = True
     raise_on_failure: bool = False
     authority_threshold: float | None = None
+    lateral_force_share: float | None = 0.8
     recovery: tuple[str, ...] = ("reseed",)
     recovery_iterations: int = 3
     recovery_time: float | None = None
@@ -174,6 +179,11 @@ class MPCConfig:
         if self.max_tilt_deg is not None and self.max_tilt_deg >= 90:
             raise InputError(f"MPCConfig.max_tilt_deg must be < 90 deg (ZYX Euler singularity), got "
                              f"{self.max_tilt_deg!r}")
+        if isinstance(self.lateral_force_share, bool):
+            raise InputError(f"MPCConfig.lateral_force_share must be a number > 0 or None, got "
+                             f"{self.lateral_force_share!r}")
+        set_(self, "lateral_force_share",
+             _positive("MPCConfig", "lateral_force_share", self.lateral_force_share, allow_none=True))
         frac = _positive("MPCConfig", "idle_speed_fraction", self.idle_speed_fraction, allow_zero=True)
         if frac >= 1:
             raise InputError(f"MPCConfig.idle_speed_fraction must be < 1, got {self.idle_speed_fraction!r}")

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from mrctrl.airframe import Airframe
+from mrctrl.capability import capability
 from mrctrl.conventions import N_EULER_STATES, N_QUATERNION_STATES, quaternion_state_to_euler_state
 from mrctrl.errors import InputError, SolverError
 from mrctrl.references import Hover
@@ -60,7 +61,8 @@ def _same(a: Any, b: Any) -> bool:
 
 _CONFIG_DEFAULTS = dict(control_period=None, max_tilt_deg=None, idle_speed_fraction=0.1, max_iterations=None,
                         tolerance=1e-6, max_solve_time=None, compile=True, raise_on_failure=False,
-                        authority_threshold=None, recovery=("reseed",), recovery_iterations=3, recovery_time=None)
+                        authority_threshold=None, lateral_force_share=0.8, recovery=("reseed",),
+                        recovery_iterations=3, recovery_time=None)
 
 
 class NMPC:
@@ -106,6 +108,7 @@ class NMPC:
         compile: bool = True,
         raise_on_failure: bool = False,
         authority_threshold: float | None = None,
+        lateral_force_share: float | None = 0.8,
         recovery: Any = ("reseed",),
         recovery_iterations: int = 3,
         recovery_time: float | None = None,
@@ -120,15 +123,16 @@ class NMPC:
                 solver=solver, control_period=control_period, rate_limit=rate_limit, max_tilt_deg=max_tilt_deg,
                 idle_speed_fraction=idle_speed_fraction, max_iterations=max_iterations, tolerance=tolerance,
                 max_solve_time=max_solve_time, compile=compile, raise_on_failure=raise_on_failure,
-                authority_threshold=authority_threshold, recovery=recovery, recovery_iterations=recovery_iterations,
-                recovery_time=recovery_time)
+                authority_threshold=authority_threshold, lateral_force_share=lateral_force_share, recovery=recovery,
+                recovery_iterations=recovery_iterations, recovery_time=recovery_time)
         else:
             given = dict(horizon=horizon, dt=dt, weights=weights, substeps=substeps, solver=solver,
                          rate_limit=rate_limit, control_period=control_period, max_tilt_deg=max_tilt_deg,
                          idle_speed_fraction=idle_speed_fraction, max_iterations=max_iterations,
                          tolerance=tolerance, max_solve_time=max_solve_time, compile=compile,
                          raise_on_failure=raise_on_failure, authority_threshold=authority_threshold,
-                         recovery=recovery, recovery_iterations=recovery_iterations, recovery_time=recovery_time)
+                         lateral_force_share=lateral_force_share, recovery=recovery,
+                         recovery_iterations=recovery_iterations, recovery_time=recovery_time)
             defaults = dict(_CONFIG_DEFAULTS, horizon=20, dt=0.05, weights=None, substeps=1, solver="fast",
                             rate_limit=None)
             clash = sorted(k for k, v in given.items() if not _same(v, defaults[k]))
@@ -140,9 +144,13 @@ class NMPC:
         self.config = config
         self.ocp = TrackingOCP(airframe, config)
         b = self.ocp.bounds
+        cap = capability(airframe, config.authority_threshold)
+        share = config.lateral_force_share
+        limit = share * cap.lateral_force if share is not None and cap.full_pose and cap.lateral_force > 0 else None
         self._target = TargetGenerator(airframe, config.dt, u_lower=b.u_lower, u_upper=b.u_upper,
                                        u_scale=self.ocp.u_scale, authority_threshold=config.authority_threshold,
-                                       **({} if b.max_tilt is None else {"max_tilt": b.max_tilt}))
+                                       **({} if b.max_tilt is None else {"max_tilt": b.max_tilt}),
+                                       **({} if limit is None else {"lateral_limit": limit}))
         self._backend: Any = None
         self.reference = reference
         self._backend = make_backend(self.ocp, self._target, self._reference)
