@@ -200,7 +200,7 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
     first HPIPM solve timed on their own through buffers at the QP data of the last step."""
     import casadi as ca
 
-    from controllers.mpc.step import hpipm_flags, patch_hpipm_codegen
+    from controllers.mpc.step import hpipm_flags
     from mrctrl.codegen import compile_function
 
     af = airframes.default()
@@ -254,7 +254,7 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
         return float(np.median(ts))
 
     lin = compile_function(pieces["linearisation"])
-    qp = compile_function(pieces["qp"], hpipm_flags(), patch_hpipm_codegen)
+    qp = compile_function(pieces["qp"], hpipm_flags(), backend.codegen_patch)  # patched as in the step
     lin_time = buffered(lin, data[:4])
     qp_time = buffered(qp, data[4:])
     rows = [("whole step (NMPC.step)", step_time), ("observer update (Python + compiled RK4)", observer_time),

@@ -10,7 +10,8 @@ The computation is :meth:`controllers.mpc.NMPC.step` of the NMPC it is given:
   certificate, "robust" retry, full step) - the same graph the Python fast path compiles - and the
   observer's model prediction (the quaternion RK4 step of :class:`controllers.observer.DisturbanceObserver`
   with the interval as an input). CasADi 3.8's generated HPIPM call is patched as in Python
-  (:func:`controllers.mpc.step.patch_hpipm_codegen`) and, in addition, to a static workspace (below).
+  (:meth:`controllers.mpc.step.StructuredRTI.codegen_patch`: the CasADi 3.8 fixes, no box on free states)
+  and, in addition, to a static workspace (below).
 * ``<prefix>.c``: what :class:`~controllers.mpc.NMPC` does around the compiled call, in C - the observer
   update, the checks of the measured state (and of the reference samples), the plan kept between calls,
   the SQP iterations when ``max_iterations`` > 1, the status from the certificate (:class:`MPCStatus`
@@ -98,7 +99,7 @@ from .export_c import (
     missing_build_tools,
 )
 from .mpc import NMPC, FallbackSource, MPCStatus
-from .mpc.step import HPIPM_RETRY, StructuredRTI, patch_hpipm_codegen
+from .mpc.step import HPIPM_RETRY, StructuredRTI
 from .observer import DisturbanceObserver
 
 EXPORT_FORMAT_VERSION: int = 1
@@ -230,11 +231,13 @@ def hpipm_workspace_bytes(code: str, structure: dict[str, Any]) -> tuple[int, li
     dim = ctypes.create_string_buffer(int(lib.d_ocp_qp_dim_strsize()))
     dim_mem = ctypes.create_string_buffer(int(lib.d_ocp_qp_dim_memsize(N)))
     lib.d_ocp_qp_dim_create(N, dim, dim_mem)
-    lib.d_ocp_qp_dim_set_all(nx, nu, nx, nu, ng, zeros, dim)  # nbx = nx, nbu = nu (every variable boxed)
+    free_states = "p.nbx = zeros;" in code  # controllers.mpc.step.patch_hpipm_free_states: no state boxed
+    # nbu = nu (every input boxed); nbx = nx, or 0 when the states are free
+    lib.d_ocp_qp_dim_set_all(nx, nu, zeros if free_states else nx, nu, ng, zeros, dim)
     Arg = _arg_struct()
     names = {f[0] for f in Arg._fields_}
     blocks = _OPTIONS.findall(code)
-    if not blocks or "p.nbx = nx;" not in code or "p.nbu = nu;" not in code or f"p.N = {N};" not in code:
+    if not blocks or ("p.nbx = nx;" in code) == free_states or "p.nbu = nu;" not in code or f"p.N = {N};" not in code:
         raise ExportError(f"CasADi {ca.__version__}'s generated HPIPM call does not have the expected form; "
                           f"this exporter knows CasADi 3.8")
     sizes = []
@@ -755,7 +758,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
     rti, structure = _rti_function(backend, None if sampled else reference, f"{prefix}_rti")
     observer = observer_function(af, obs["substeps"], f"{prefix}_observer")
     code, gen_header = _generate([rti, observer], f"{prefix}_generated")
-    code = patch_static_workspace(patch_hpipm_codegen(code), prefix)
+    code = patch_static_workspace(backend.codegen_patch(code, persistent=False), prefix)
     unknown = [h for h in _INCLUDE.findall(code)
                if h.startswith(("hpipm", "blasfeo")) and f"include/{h}" not in hpipm_files]
     if unknown:

@@ -118,6 +118,166 @@ def patch_hpipm_codegen(source: str) -> str:
     return _HPIPM_FAIL.sub("/* HPIPM status judged by the certificate */", source)
 
 
+_FREE_STATES_LAM = "      offset += p->nbx[i];\n      for (k=0;k<p->nbu[i];++k) {"
+
+
+def patch_hpipm_free_states(source: str) -> str:
+    """Give HPIPM no box constraints on the states (``nbx = 0`` on every stage) when the QP has none: CasADi 3.8's
+    hpipm interface always boxes every state (``nbx = nx``), with +-``inf`` (:data:`_HPIPM_INF`) for a free one,
+    so that HPIPM carried 2 x 12 inequalities per stage that are never active (two thirds of its inequalities at
+    the default configuration) through every interior-point iteration: their slacks, multipliers, residuals and
+    step lengths. The answer is the same to rounding (their multipliers were ~mu/inf); the multipliers of the
+    states (``lam_x``) are then written as zeros. For QPs with a tilt bound (states 3 and 4 boxed) the code is
+    left as it is. Checks the patterns; refuses code of another form."""
+    if "casadi_hpipm_prob p;" not in source:
+        return source
+    if source.count("p.nbx = nx;") != source.count("struct casadi_hpipm_prob p;") or _FREE_STATES_LAM not in source:
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated HPIPM call does not have the expected form "
+                           "(p.nbx = nx; the lam_x loop); patch_hpipm_free_states knows CasADi 3.8")
+    source = source.replace("p.nbx = nx;", "p.nbx = zeros;")  # the interface's per-call-site array of N+1 zeros
+    return source.replace(_FREE_STATES_LAM, "      for (k=0;k<p->nx[i];++k) d_qp->lam_x[offset+k] = 0;\n"
+                                            "      offset += p->nx[i];\n      for (k=0;k<p->nbu[i];++k) {")
+
+
+_PROJECT_A = "casadi_project(d_qp->a, p_qp->sp_a, "
+_PROJECT_M = "    casadi_project(x, sp_x, y, sp_y, w);\n    casadi_scal(colind_y[ncol_y], factor, y);"
+_PROJECT_COLUMNS = r"""
+/* mrctrl: casadi_project restricted to the columns where the target has entries (the same result: the
+   scratch w is set and read per column): CasADi's version scatters every column of the source into w for
+   each of the 5 blocks taken from the constraint matrix (A, B, C, D, I) and the 3 from the Hessian */
+static void mrctrl_project_columns(const casadi_real* x, const casadi_int* sp_x, casadi_real* y,
+                                   const casadi_int* sp_y, casadi_real* w) {
+  casadi_int ncol_x, ncol_y, i, el;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  for (i=0; i<ncol_x; ++i) {
+    if (colind_y[i] == colind_y[i+1]) continue;
+    for (el=colind_y[i]; el<colind_y[i+1]; ++el) w[row_y[el]] = 0;
+    for (el=colind_x[i]; el<colind_x[i+1]; ++el) w[row_x[el]] = x[el];
+    for (el=colind_y[i]; el<colind_y[i+1]; ++el) y[el] = w[row_y[el]];
+  }
+}
+"""
+
+
+def patch_hpipm_projections(source: str) -> str:
+    """Split the QP's constraint matrix and Hessian into HPIPM's stage blocks only over the columns each block
+    occupies (:data:`_PROJECT_COLUMNS`, bit for bit the same blocks): CasADi 3.8's generated call runs
+    ``casadi_project`` over all columns of the sparse matrix for every block, 5 passes over the constraint
+    matrix (two of them for the C and D blocks, empty without stage constraints) and 3 over the Hessian. Checks
+    the patterns; refuses code of another form."""
+    if "casadi_hpipm_prob p;" not in source:
+        return source
+    mproject = source.find("void casadi_hpipm_mproject(")
+    if source.count(_PROJECT_A) != 5 or mproject < 0 or source.find(_PROJECT_M, mproject) < 0:
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated HPIPM call does not have the expected form "
+                           "(5 projections of A, casadi_hpipm_mproject); patch_hpipm_projections knows CasADi 3.8")
+    source = source.replace(_PROJECT_A, "mrctrl_project_columns(d_qp->a, p_qp->sp_a, ")
+    source = source.replace(_PROJECT_M, _PROJECT_M.replace("casadi_project(", "mrctrl_project_columns("), 1)
+    return source[:mproject] + _PROJECT_COLUMNS + source[mproject:]
+
+
+_HPIPM_SOLVE = ("int casadi_hpipm_solve(struct casadi_hpipm_data* d, const double** arg, double** res, casadi_int* iw, "
+                "double* w) {")
+_HPIPM_SETUP = re.compile(
+    r"int dim_size = d_ocp_qp_dim_memsize\(p->N\);\s*void \*dim_mem = malloc\(dim_size\);\s*"
+    r"struct d_ocp_qp_dim dim;\s*d_ocp_qp_dim_create\(p->N, &dim, dim_mem\);\s*d_ocp_qp_dim_set_all\([^;]*;\s*"
+    r"int qp_size = d_ocp_qp_memsize\(&dim\);\s*void \*qp_mem = malloc\(qp_size\);\s*struct d_ocp_qp qp;\s*"
+    r"d_ocp_qp_create\(&dim, &qp, qp_mem\);")
+_HPIPM_SETUP2 = re.compile(r"int qp_sol_size = d_ocp_qp_sol_memsize\(&dim\);.*?"
+                           r"d_ocp_qp_ipm_ws_create\(&dim, &myarg, &workspace, ipm_mem\);", re.S)
+_HPIPM_FREE = re.compile(r"\s*free\(ipm_mem\);\s*free\(ipm_arg_mem\);\s*free\(qp_sol_mem\);\s*free\(qp_mem\);\s*"
+                         r"free\(dim_mem\);")
+_HPIPM_KEEP = r"""
+/* mrctrl: HPIPM's dimensions, QP, solution, options and IPM workspace are created once per QP call site and
+   thread and kept (instead of malloc, create (which zeroes the blocks), free on every QP) */
+#define MRCTRL_HPIPM_SITES 8
+struct mrctrl_hpipm_keep {
+  const int* site;
+  struct d_ocp_qp_dim dim;
+  struct d_ocp_qp qp;
+  struct d_ocp_qp_sol qp_sol;
+  struct d_ocp_qp_ipm_arg myarg;
+  struct d_ocp_qp_ipm_ws workspace;
+};
+static __thread struct mrctrl_hpipm_keep mrctrl_hpipm_kept[MRCTRL_HPIPM_SITES];
+static struct mrctrl_hpipm_keep* mrctrl_hpipm_blocks(const struct casadi_hpipm_prob* p) {
+  int k;
+  struct mrctrl_hpipm_keep* c;
+  void *m[5];
+  for (k=0; k<MRCTRL_HPIPM_SITES; ++k) if (mrctrl_hpipm_kept[k].site == p->nx) return mrctrl_hpipm_kept + k;
+  for (k=0; k<MRCTRL_HPIPM_SITES; ++k) if (!mrctrl_hpipm_kept[k].site) break;
+  if (k == MRCTRL_HPIPM_SITES) return 0;
+  c = mrctrl_hpipm_kept + k;
+  m[0] = malloc(d_ocp_qp_dim_memsize(p->N));
+  if (!m[0]) return 0;
+  d_ocp_qp_dim_create(p->N, &c->dim, m[0]);
+  d_ocp_qp_dim_set_all((int*) (p->nx), (int*) (p->nu), (int*) (p->nbx), (int*) (p->nbu),
+    (int*) (p->ng), (int*) (p->ns), &c->dim);
+  m[1] = malloc(d_ocp_qp_memsize(&c->dim));
+  m[2] = malloc(d_ocp_qp_sol_memsize(&c->dim));
+  m[3] = malloc(d_ocp_qp_ipm_arg_memsize(&c->dim));
+  if (!m[1] || !m[2] || !m[3]) {
+    for (k=0; k<4; ++k) free(m[k]);
+    return 0;
+  }
+  d_ocp_qp_create(&c->dim, &c->qp, m[1]);
+  d_ocp_qp_sol_create(&c->dim, &c->qp_sol, m[2]);
+  d_ocp_qp_ipm_arg_create(&c->dim, &c->myarg, m[3]);
+  memcpy(&c->myarg, &p->hpipm_options, sizeof(struct d_ocp_qp_ipm_arg));
+  m[4] = malloc(d_ocp_qp_ipm_ws_memsize(&c->dim, &c->myarg));
+  if (!m[4]) {
+    for (k=0; k<4; ++k) free(m[k]);
+    return 0;
+  }
+  d_ocp_qp_ipm_ws_create(&c->dim, &c->myarg, &c->workspace, m[4]);
+  c->site = p->nx;
+  return c;
+}
+static int mrctrl_hpipm_no_blocks(struct casadi_hpipm_data* d) {
+  casadi_int i;
+  struct casadi_qp_data* d_qp = d->qp;
+  const struct casadi_qp_prob* p_qp = d->prob->qp;
+  for (i = 0; i < p_qp->nx; ++i) d_qp->x[i] = NAN;
+  if (d_qp->lam_x) for (i = 0; i < p_qp->nx; ++i) d_qp->lam_x[i] = 0;
+  if (d_qp->lam_a) for (i = 0; i < p_qp->na; ++i) d_qp->lam_a[i] = 0;
+  if (d_qp->f) d_qp->f[0] = NAN;
+  d->return_status = -1;
+  return 0;
+}
+"""
+
+
+def patch_hpipm_persistent(source: str) -> str:
+    """Keep HPIPM's five blocks (dimensions, QP, solution, options, IPM workspace: 2 MB at N = 80) between QPs:
+    CasADi 3.8's generated call mallocs, creates (HPIPM zeroes each block) and frees them on every QP, so that
+    every step wrote the whole workspace and then ran HPIPM on memory fresh from the allocator (cache misses
+    that grow with N, once the blocks no longer fit in the core's cache). The patch creates them once per QP
+    call site (the site's static dimension arrays as key) and thread, with the call site's options, and reuses
+    them (HPIPM re-initialises its iterate on every solve: the answers are bit for bit the same). If the blocks
+    cannot be allocated the QP is not run and its solution is NaN (the certificate fails). For the Python fast
+    path only: the C export has its own static workspace (:func:`controllers.export_mpc_c.patch_static_workspace`).
+    Apply after :func:`patch_hpipm_codegen`. Checks the patterns; refuses code of another form."""
+    start = source.find(_HPIPM_SOLVE)
+    end = source.find("\n}\n", start)
+    if start < 0:
+        return source
+    body = source[start:end]
+    defines = "".join(f"\n    #define {v} (c->{v})" for v in ("dim", "qp", "qp_sol", "myarg", "workspace"))
+    undefs = "".join(f"\n    #undef {v}" for v in ("dim", "qp", "qp_sol", "myarg", "workspace"))
+    body, n1 = _HPIPM_SETUP.subn(lambda m: "struct mrctrl_hpipm_keep* c = mrctrl_hpipm_blocks(p);\n"
+                                 "    if (!c) return mrctrl_hpipm_no_blocks(d);" + defines, body, count=1)
+    body, n2 = _HPIPM_SETUP2.subn("", body, count=1)
+    body, n3 = _HPIPM_FREE.subn(undefs, body, count=1)
+    if (n1, n2, n3) != (1, 1, 1) or re.search(r"\b(malloc|free)\s*\(", body):
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated casadi_hpipm_solve does not have the expected form; "
+                           "patch_hpipm_persistent knows CasADi 3.8")
+    return source[:start] + _HPIPM_KEEP + body + source[end:]
+
+
 def _barrel_shift(rows: Any, shift: Any, last: int, n_bits: int) -> Any:
     """rows (M, k) -> the matrix whose row k is ``rows[min(k + shift, last)]`` for a symbolic integer
     ``shift`` in [0, 2^n_bits): log2 stages of conditional shifts by 1, 2, 4, ... (clamped at ``last``)."""
@@ -165,6 +325,7 @@ class StructuredRTI:
         coupled = int(cfg.rate_limit is not None or ocp.bounds.max_tilt is not None)
         self.hpipm_tolerance = HPIPM_TOLERANCE[coupled]
         self.certificate_tolerance = CERTIFICATE_TOLERANCE[coupled]
+        self.state_bounds = ocp.bounds.max_tilt is not None  # the only bound on states (k >= 1): the tilt
         self._functions: dict[Any, tuple[ca.Function, Any, Any]] = {}
         N, nx, nu = self.N, self.nx, self.nu
         # the buffers read and write these arrays in place: never rebind them
@@ -193,7 +354,7 @@ class StructuredRTI:
             f = self.build_function(reference if symbolic else None)
             compiled = f
             if self.ocp.config.compile:
-                compiled = compile_function(f, hpipm_flags(), patch_hpipm_codegen)  # one library, HPIPM linked
+                compiled = compile_function(f, hpipm_flags(), self.codegen_patch)  # one library, HPIPM linked
                 if compiled is f:  # not compiled: at least the model linearisation is (the rest in the VM)
                     compiled = self.build_function(reference if symbolic else None, compile_model=True)
             buf, trigger = compiled.buffer()
@@ -208,6 +369,16 @@ class StructuredRTI:
             self._functions[key] = (compiled, buf, trigger)  # the Function stays alive with its buffer
         self.function, self._buffer, self._trigger = self._functions[key]
         self.external_reference = not symbolic
+
+    def codegen_patch(self, source: str, persistent: bool = True) -> str:
+        """The patches of the generated C of :meth:`build_function`: :func:`patch_hpipm_codegen`,
+        :func:`patch_hpipm_projections`, :func:`patch_hpipm_free_states` when no state is bounded (no tilt
+        bound) and, with ``persistent`` (the Python fast path; the C export has its own static workspace),
+        :func:`patch_hpipm_persistent`."""
+        source = patch_hpipm_projections(patch_hpipm_codegen(source))
+        if not self.state_bounds:
+            source = patch_hpipm_free_states(source)
+        return patch_hpipm_persistent(source) if persistent else source
 
     def build_function(self, reference: Any, compile_model: bool = False) -> ca.Function:
         """The step as one CasADi (MX) Function, not compiled: inputs ``scalars`` [t, has_previous,
@@ -457,12 +628,14 @@ class StructuredRTI:
         sol = conic(h=H, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         # every output is requested: CasADi 3.8's hpipm interface writes them all (a NULL output crashes)
         z, lam_a, lam_x, qp_cost = sol["x"], sol["lam_a"], sol["lam_x"], sol["cost"]
+        # (each term its own reduction, and a' lam_a as the row lam_a' a: no copy or transpose of A in C)
         Az = ca.mtimes(a, z)
-        primal = ca.mmax(ca.vertcat(lba - Az, Az - uba, lbx - z, z - ubx)) + 0 * qp_cost
-        stat = ca.mtimes(H, z) + g + ca.mtimes(a.T, lam_a) + lam_x
-        comp = ca.vertcat(ca.fmax(lam_x, 0) * (ubx - z), ca.fmax(-lam_x, 0) * (z - lbx),
-                          inequality * (ca.fmax(lam_a, 0) * (uba - Az) + ca.fmax(-lam_a, 0) * (Az - lba)))
-        dual = ca.fmax(ca.mmax(ca.fabs(stat)), ca.mmax(comp))
+        primal = ca.fmax(ca.fmax(ca.mmax(lba - Az), ca.mmax(Az - uba)),
+                         ca.fmax(ca.mmax(lbx - z), ca.mmax(z - ubx))) + 0 * qp_cost
+        stat = ca.mtimes(H, z) + g + ca.mtimes(lam_a.T, a).T + lam_x
+        comp_x = ca.fmax(lam_x, 0) * (ubx - z) + ca.fmax(-lam_x, 0) * (z - lbx)  # one factor is 0 in each
+        comp_a = inequality * (ca.fmax(lam_a, 0) * (uba - Az) + ca.fmax(-lam_a, 0) * (Az - lba))
+        dual = ca.fmax(ca.mmax(ca.fabs(stat)), ca.fmax(ca.mmax(comp_x), ca.mmax(comp_a)))
         return ca.Function(name, args, [z, primal, dual])
 
     # ------------------------------------------------------------------ running
