@@ -218,3 +218,41 @@ def test_casadi_generated_hpipm_call_is_patched_and_repeatable():
     for _ in range(4):  # the unpatched library changed its answers from the second call on
         for r, v in zip(reference, g(*args), strict=True):
             np.testing.assert_allclose(np.array(v), r, rtol=0, atol=1e-12)
+
+
+def test_hpipm_per_stage_patches_keep_the_answers():
+    """The patches that make the generated HPIPM call cheaper per stage (no boxes on free states, HPIPM's blocks
+    kept between QPs, stage blocks projected over their own columns) give the plugin's answers (CasADi's virtual
+    machine, every state boxed), call after call; with a tilt bound the states keep their boxes."""
+    mpc = NMPC(AIRFRAMES["flat"], reference=FigureEight(), compile=False)
+    backend: StructuredRTI = mpc._backend
+    f = backend.build_function(FigureEight())
+    gen = ca.CodeGenerator("probe.c", {"with_header": False})
+    gen.add(f)
+    patched = backend.codegen_patch(gen.dump())
+    assert patched.count("p.nbx = zeros;") == 2 and "p.nbx = nx;" not in patched  # first attempt and retry
+    assert "mrctrl_hpipm_blocks(p)" in patched and patched.count("mrctrl_project_columns(d_qp->a, ") == 5
+    export = backend.codegen_patch(gen.dump(), persistent=False)  # the C export's: its own static workspace
+    assert "p.nbx = zeros;" in export and "mrctrl_hpipm_blocks" not in export and export.count("malloc(") == 5
+    tilted = NMPC(AIRFRAMES["flat"], reference=FigureEight(), compile=False, max_tilt_deg=30)._backend
+    gen_t = ca.CodeGenerator("probe_t.c", {"with_header": False})
+    gen_t.add(tilted.build_function(FigureEight()))
+    assert "p.nbx = nx;" in tilted.codegen_patch(gen_t.dump()) and "p.nbx = zeros;" not in tilted.codegen_patch(
+        gen_t.dump())
+    g = compile_function(f, hpipm_flags(), backend.codegen_patch)
+    x_meas = FigureEight().initial_state()
+    x_meas[0:3] += [0.3, -0.2, 0.1]  # off the reference: a QP with a non-trivial step
+    x_meas[7:10] += [0.5, 0.0, -0.3]
+    args = [np.array([0.5, 0.0, 0.0, 0.0, 1.0]), x_meas, np.array([0.5, -0.3, 1.0, 0.0, 0.0, 0.01]), np.zeros(3),
+            np.zeros(6), np.zeros(12 * 21), np.zeros(6 * 20)]
+    reference = [np.array(v) for v in f(*args)]
+    assert np.max(np.abs(reference[1] - reference[1][0])) > 1e-3  # the inputs move along the horizon
+    first = [np.array(v) for v in g(*args)]
+    for r, v in zip(reference[:2], first[:2], strict=True):  # X, U: the same iterate
+        np.testing.assert_allclose(v, r, rtol=0, atol=1e-11)
+    assert first[2][0] <= backend.certificate_tolerance and first[2][1] <= backend.certificate_tolerance
+    np.testing.assert_allclose(first[2][2], reference[2][2], rtol=1e-10)  # cost
+    assert first[2][3] == 1.0 and first[2][4] == reference[2][4]  # finite, the same attempt
+    for _ in range(3):  # the kept blocks: bit for bit the same answer on every call
+        for a, b in zip(first, g(*args), strict=True):
+            np.testing.assert_array_equal(np.array(b), a)

@@ -37,8 +37,12 @@ inputs to 1e-8 of omega_max^2 over closed-loop runs, typically 1e-12).
 
 Compiled once per (airframe, configuration, reference) into one shared library with HPIPM and BLASFEO (the
 CasADi wheel's) linked in, cached by :mod:`mrctrl.codegen`; :func:`patch_hpipm_codegen` works around two
-defects of CasADi 3.8's generated HPIPM call. The reference's parameters are constants of the Function:
-changing the NMPC's reference builds (or loads from the cache) another one. Without a C compiler the same
+defects of CasADi 3.8's generated HPIPM call, and three more patches of that call make its cost per stage
+smaller (:meth:`StructuredRTI.codegen_patch`): no boxes on free states (:func:`patch_hpipm_free_states`),
+HPIPM's blocks kept between QPs (:func:`patch_hpipm_persistent`) and the stage blocks projected over their own
+columns (:func:`patch_hpipm_projections`); the answers are the same to rounding (bit for bit for the last
+two). The reference's parameters are constants of the Function: changing the NMPC's reference builds (or loads
+from the cache) another one. Without a C compiler the same
 Function runs in CasADi's virtual machine with the hpipm plugin (slower, same results).
 """
 
@@ -252,15 +256,17 @@ static int mrctrl_hpipm_no_blocks(struct casadi_hpipm_data* d) {
 
 
 def patch_hpipm_persistent(source: str) -> str:
-    """Keep HPIPM's five blocks (dimensions, QP, solution, options, IPM workspace: 2 MB at N = 80) between QPs:
-    CasADi 3.8's generated call mallocs, creates (HPIPM zeroes each block) and frees them on every QP, so that
-    every step wrote the whole workspace and then ran HPIPM on memory fresh from the allocator (cache misses
-    that grow with N, once the blocks no longer fit in the core's cache). The patch creates them once per QP
-    call site (the site's static dimension arrays as key) and thread, with the call site's options, and reuses
-    them (HPIPM re-initialises its iterate on every solve: the answers are bit for bit the same). If the blocks
-    cannot be allocated the QP is not run and its solution is NaN (the certificate fails). For the Python fast
-    path only: the C export has its own static workspace (:func:`controllers.export_mpc_c.patch_static_workspace`).
-    Apply after :func:`patch_hpipm_codegen`. Checks the patterns; refuses code of another form."""
+    """Keep HPIPM's five blocks (dimensions, QP, solution, options, IPM workspace) between QPs: CasADi 3.8's
+    generated call mallocs, creates (HPIPM zeroes each block) and frees them on every QP, so that every step
+    wrote the whole workspace and then ran HPIPM on memory fresh from the allocator (cache misses that grow with
+    N, once the blocks no longer fit in the core's cache). The patch creates them once per QP call site (the
+    site's static dimension arrays as key) and thread, with the call site's options, and reuses them (HPIPM
+    re-initialises its iterate on every solve: the answers are bit for bit the same). The blocks stay allocated
+    for the life of the process (per thread and call site: 0.3 MB at N = 20, 1.1 MB at N = 80 for the first
+    attempt, 0.4 / 1.4 MB for the retry's, allocated only once it has run). If they cannot be allocated the QP
+    is not run and its solution is NaN (the certificate fails). For the Python fast path only: the C export has
+    its own static workspace (:func:`controllers.export_mpc_c.patch_static_workspace`). Apply after
+    :func:`patch_hpipm_codegen`. Checks the patterns; refuses code of another form."""
     start = source.find(_HPIPM_SOLVE)
     end = source.find("\n}\n", start)
     if start < 0:
