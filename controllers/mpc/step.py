@@ -12,8 +12,9 @@ One call per control step (``Function.buffer()``, the Function kept alive next t
 3. **targets**: :class:`controllers.targets.TargetGenerator` on those samples (the same source as the
    numeric targets, written once for numpy and CasADi, :mod:`mrctrl.arrays`);
 4. **warm start**: the previous plan shifted to ``t`` (states interpolated linearly between the nodes, inputs
-   held; a barrel shifter on the symbolic whole-interval shift), first node replaced by the measurement; from
-   rest (states at the measurement, velocities zero, inputs at the targets) when no plan covers t;
+   held; one gather with indices computed from the whole-interval shift), first node replaced by the
+   measurement; from rest (states at the measurement, velocities zero, inputs at the targets) when no plan
+   covers t;
 5. **linearisation** of the N shooting intervals (the model's RK4 step and its Jacobians, mapped);
 6. **QP data** in the steps ``(du_0, dx_1, du_1, ..., du_{N-1}, dx_N)`` (dx_0 = 0: the measured state is
    not a variable): the Gauss-Newton (= exact, the cost is quadratic) Hessian blocks R, Q, P; the gradient
@@ -284,17 +285,13 @@ def patch_hpipm_persistent(source: str) -> str:
     return source[:start] + _HPIPM_KEEP + body + source[end:]
 
 
-def _barrel_shift(rows: Any, shift: Any, last: int, n_bits: int) -> Any:
-    """rows (M, k) -> the matrix whose row k is ``rows[min(k + shift, last)]`` for a symbolic integer
-    ``shift`` in [0, 2^n_bits): log2 stages of conditional shifts by 1, 2, 4, ... (clamped at ``last``)."""
-    m = rows.shape[0]
-    out = rows
-    for b in range(n_bits):
-        a = 2**b
-        bit = ca.fmod(ca.floor(shift / a), 2) > 0.5
-        shifted = ca.vertcat(*[out[min(k + a, last), :] for k in range(m)])
-        out = ca.if_else(bit, shifted, out)
-    return out
+def _shifted_rows(flat: Any, width: int, shift: Any, rows: int, last: int) -> Any:
+    """The (rows, width) matrix whose row k is row ``min(k + shift, last)`` of the node-by-node vector ``flat``
+    (row r = ``flat[r width : (r + 1) width]``) for a symbolic integer ``shift`` >= 0: one gather with computed
+    indices (linear in N; the log2(N) stages of a barrel shifter it replaces cost N log N)."""
+    first = ca.fmin(ca.DM(np.arange(rows)) + shift, last) * width  # (rows,): first element of each row
+    index = ca.repmat(first.T, width, 1) + ca.repmat(ca.DM(np.arange(width)), 1, rows)  # (width, rows)
+    return ca.reshape(flat[ca.vec(index)], width, rows).T
 
 
 @dataclass(frozen=True)
@@ -431,18 +428,15 @@ class StructuredRTI:
         x0u = ca.vertcat(x0[0:5], yaw, x0[6:])
 
         # ---------------------------------------------------------------- 3. warm start
-        PX = ca.reshape(plan_X, nx, N + 1).T  # (N+1, 12)
-        PU = ca.reshape(plan_U, nu, N).T  # (N, n)
         elapsed = t - t0
         valid = ca.logic_and(has_plan > 0.5, ca.logic_and(elapsed >= 0, elapsed < N * dt))
         s = elapsed / dt
         m = ca.fmin(ca.fmax(ca.floor(s + 1e-9), 0), N)
         frac = ca.fmin(ca.fmax(s - m, 0), 1)
-        n_bits = max(1, int(math.ceil(math.log2(N + 1))))
-        X_lo = _barrel_shift(PX, m, N, n_bits)
+        X_lo = _shifted_rows(plan_X, nx, m, N + 1, N)
         X_hi = X_lo[[min(k + 1, N) for k in range(N + 1)], :]
         X_sh = X_lo * (1 - frac) + X_hi * frac
-        U_sh = _barrel_shift(PU, m, N - 1, n_bits)
+        U_sh = _shifted_rows(plan_U, nu, m, N, N - 1)
         X_cold = ca.repmat(ca.horzcat(x0u[0:6].T, ca.DM.zeros(1, 6)), N + 1, 1)
         Xw = ca.if_else(valid, X_sh, X_cold)
         Xw = ca.vertcat(x0u.T, Xw[1:, :])
