@@ -397,7 +397,9 @@ Horizon scaling (the same closed loop at N = 10 / 20 / 40 / 80; step times of al
   linearised (mapped RK4 and its Jacobians), the sparse OCP QP in stage form solved by HPIPM (Riccati
   interior point, `speed` mode from mu0 = 1e-3; a second `robust` attempt in the same call only when the
   first answer fails the KKT certificate), the full step and its cost. HPIPM and BLASFEO are the libraries of
-  the CasADi wheel (BLASFEO's generic target, no AVX kernels), linked into the compiled step.
+  the CasADi wheel (BLASFEO's generic target, no AVX kernels), linked into the compiled step; CasADi's
+  generated HPIPM call is patched (`StructuredRTI.codegen_patch`: no boxes on free states, HPIPM's blocks kept
+  between QPs, stage blocks split off over their own columns).
 * **rti-dense**: the same iterate from Python - linearisation compiled, the QP condensed by an O(N^2) numpy
   recursion into N n variables and solved by DAQP (dual active set) warm-started with the previous active set.
 * **ipopt**: CasADi `nlpsol` IPOPT, exact Hessian, primal warm start from the shifted plan (the reference).
