@@ -200,7 +200,7 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
     first HPIPM solve timed on their own through buffers at the QP data of the last step."""
     import casadi as ca
 
-    from controllers.mpc.step import hpipm_flags, patch_hpipm_codegen
+    from controllers.mpc.step import hpipm_flags
     from mrctrl.codegen import compile_function
 
     af = airframes.default()
@@ -254,7 +254,7 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
         return float(np.median(ts))
 
     lin = compile_function(pieces["linearisation"])
-    qp = compile_function(pieces["qp"], hpipm_flags(), patch_hpipm_codegen)
+    qp = compile_function(pieces["qp"], hpipm_flags(), backend.codegen_patch)  # patched as in the step
     lin_time = buffered(lin, data[:4])
     qp_time = buffered(qp, data[4:])
     rows = [("whole step (NMPC.step)", step_time), ("observer update (Python + compiled RK4)", observer_time),
@@ -397,7 +397,9 @@ Horizon scaling (the same closed loop at N = 10 / 20 / 40 / 80; step times of al
   linearised (mapped RK4 and its Jacobians), the sparse OCP QP in stage form solved by HPIPM (Riccati
   interior point, `speed` mode from mu0 = 1e-3; a second `robust` attempt in the same call only when the
   first answer fails the KKT certificate), the full step and its cost. HPIPM and BLASFEO are the libraries of
-  the CasADi wheel (BLASFEO's generic target, no AVX kernels), linked into the compiled step.
+  the CasADi wheel (BLASFEO's generic target, no AVX kernels), linked into the compiled step; CasADi's
+  generated HPIPM call is patched (`StructuredRTI.codegen_patch`: no boxes on free states, HPIPM's blocks kept
+  between QPs, stage blocks split off over their own columns).
 * **rti-dense**: the same iterate from Python - linearisation compiled, the QP condensed by an O(N^2) numpy
   recursion into N n variables and solved by DAQP (dual active set) warm-started with the previous active set.
 * **ipopt**: CasADi `nlpsol` IPOPT, exact Hessian, primal warm start from the shifted plan (the reference).

@@ -12,8 +12,9 @@ One call per control step (``Function.buffer()``, the Function kept alive next t
 3. **targets**: :class:`controllers.targets.TargetGenerator` on those samples (the same source as the
    numeric targets, written once for numpy and CasADi, :mod:`mrctrl.arrays`);
 4. **warm start**: the previous plan shifted to ``t`` (states interpolated linearly between the nodes, inputs
-   held; a barrel shifter on the symbolic whole-interval shift), first node replaced by the measurement; from
-   rest (states at the measurement, velocities zero, inputs at the targets) when no plan covers t;
+   held; one gather with indices computed from the whole-interval shift), first node replaced by the
+   measurement; from rest (states at the measurement, velocities zero, inputs at the targets) when no plan
+   covers t;
 5. **linearisation** of the N shooting intervals (the model's RK4 step and its Jacobians, mapped);
 6. **QP data** in the steps ``(du_0, dx_1, du_1, ..., du_{N-1}, dx_N)`` (dx_0 = 0: the measured state is
    not a variable): the Gauss-Newton (= exact, the cost is quadratic) Hessian blocks R, Q, P; the gradient
@@ -37,8 +38,12 @@ inputs to 1e-8 of omega_max^2 over closed-loop runs, typically 1e-12).
 
 Compiled once per (airframe, configuration, reference) into one shared library with HPIPM and BLASFEO (the
 CasADi wheel's) linked in, cached by :mod:`mrctrl.codegen`; :func:`patch_hpipm_codegen` works around two
-defects of CasADi 3.8's generated HPIPM call. The reference's parameters are constants of the Function:
-changing the NMPC's reference builds (or loads from the cache) another one. Without a C compiler the same
+defects of CasADi 3.8's generated HPIPM call, and three more patches of that call make its cost per stage
+smaller (:meth:`StructuredRTI.codegen_patch`): no boxes on free states (:func:`patch_hpipm_free_states`),
+HPIPM's blocks kept between QPs (:func:`patch_hpipm_persistent`) and the stage blocks projected over their own
+columns (:func:`patch_hpipm_projections`); the answers are the same to rounding (bit for bit for the last
+two). The reference's parameters are constants of the Function: changing the NMPC's reference builds (or loads
+from the cache) another one. Without a C compiler the same
 Function runs in CasADi's virtual machine with the hpipm plugin (slower, same results).
 """
 
@@ -48,13 +53,14 @@ import math
 import os
 import re
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from mrctrl.codegen import DEFAULT_FLAGS, compile_function
+from mrctrl.codegen import DEFAULT_FLAGS, CodegenWarning, compile_function
 from mrctrl.conventions import quaternion_state_to_euler_state
 from mrctrl.references import has_symbolic_form, symbolic_reference_states
 
@@ -118,17 +124,175 @@ def patch_hpipm_codegen(source: str) -> str:
     return _HPIPM_FAIL.sub("/* HPIPM status judged by the certificate */", source)
 
 
-def _barrel_shift(rows: Any, shift: Any, last: int, n_bits: int) -> Any:
-    """rows (M, k) -> the matrix whose row k is ``rows[min(k + shift, last)]`` for a symbolic integer
-    ``shift`` in [0, 2^n_bits): log2 stages of conditional shifts by 1, 2, 4, ... (clamped at ``last``)."""
-    m = rows.shape[0]
-    out = rows
-    for b in range(n_bits):
-        a = 2**b
-        bit = ca.fmod(ca.floor(shift / a), 2) > 0.5
-        shifted = ca.vertcat(*[out[min(k + a, last), :] for k in range(m)])
-        out = ca.if_else(bit, shifted, out)
-    return out
+_FREE_STATES_LAM = "      offset += p->nbx[i];\n      for (k=0;k<p->nbu[i];++k) {"
+
+
+def patch_hpipm_free_states(source: str) -> str:
+    """Give HPIPM no box constraints on the states (``nbx = 0`` on every stage) when the QP has none: CasADi 3.8's
+    hpipm interface always boxes every state (``nbx = nx``), with +-``inf`` (:data:`_HPIPM_INF`) for a free one,
+    so that HPIPM carried 2 x 12 inequalities per stage that are never active (two thirds of its inequalities at
+    the default configuration) through every interior-point iteration: their slacks, multipliers, residuals and
+    step lengths. The answer is the same to rounding (their multipliers were ~mu/inf); the multipliers of the
+    states (``lam_x``) are then written as zeros. For QPs with a tilt bound (states 3 and 4 boxed) the code is
+    left as it is. Checks the patterns; refuses code of another form."""
+    if "casadi_hpipm_prob p;" not in source:
+        return source
+    if source.count("p.nbx = nx;") != source.count("struct casadi_hpipm_prob p;") or _FREE_STATES_LAM not in source:
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated HPIPM call does not have the expected form "
+                           "(p.nbx = nx; the lam_x loop); patch_hpipm_free_states knows CasADi 3.8")
+    source = source.replace("p.nbx = nx;", "p.nbx = zeros;")  # the interface's per-call-site array of N+1 zeros
+    return source.replace(_FREE_STATES_LAM, "      for (k=0;k<p->nx[i];++k) d_qp->lam_x[offset+k] = 0;\n"
+                                            "      offset += p->nx[i];\n      for (k=0;k<p->nbu[i];++k) {")
+
+
+_PROJECT_A = "casadi_project(d_qp->a, p_qp->sp_a, "
+_PROJECT_M = "    casadi_project(x, sp_x, y, sp_y, w);\n    casadi_scal(colind_y[ncol_y], factor, y);"
+_PROJECT_COLUMNS = r"""
+/* mrctrl: casadi_project restricted to the columns where the target has entries (the same result: the
+   scratch w is set and read per column): CasADi's version scatters every column of the source into w for
+   each of the 5 blocks taken from the constraint matrix (A, B, C, D, I) and the 3 from the Hessian */
+static void mrctrl_project_columns(const casadi_real* x, const casadi_int* sp_x, casadi_real* y,
+                                   const casadi_int* sp_y, casadi_real* w) {
+  casadi_int ncol_x, ncol_y, i, el;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  for (i=0; i<ncol_x; ++i) {
+    if (colind_y[i] == colind_y[i+1]) continue;
+    for (el=colind_y[i]; el<colind_y[i+1]; ++el) w[row_y[el]] = 0;
+    for (el=colind_x[i]; el<colind_x[i+1]; ++el) w[row_x[el]] = x[el];
+    for (el=colind_y[i]; el<colind_y[i+1]; ++el) y[el] = w[row_y[el]];
+  }
+}
+"""
+
+
+def patch_hpipm_projections(source: str) -> str:
+    """Split the QP's constraint matrix and Hessian into HPIPM's stage blocks only over the columns each block
+    occupies (:data:`_PROJECT_COLUMNS`, bit for bit the same blocks): CasADi 3.8's generated call runs
+    ``casadi_project`` over all columns of the sparse matrix for every block, 5 passes over the constraint
+    matrix (two of them for the C and D blocks, empty without stage constraints) and 3 over the Hessian. Checks
+    the patterns; refuses code of another form."""
+    if "casadi_hpipm_prob p;" not in source:
+        return source
+    mproject = source.find("void casadi_hpipm_mproject(")
+    if source.count(_PROJECT_A) != 5 or mproject < 0 or source.find(_PROJECT_M, mproject) < 0:
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated HPIPM call does not have the expected form "
+                           "(5 projections of A, casadi_hpipm_mproject); patch_hpipm_projections knows CasADi 3.8")
+    source = source.replace(_PROJECT_A, "mrctrl_project_columns(d_qp->a, p_qp->sp_a, ")
+    source = source.replace(_PROJECT_M, _PROJECT_M.replace("casadi_project(", "mrctrl_project_columns("), 1)
+    return source[:mproject] + _PROJECT_COLUMNS + source[mproject:]
+
+
+_HPIPM_SOLVE = ("int casadi_hpipm_solve(struct casadi_hpipm_data* d, const double** arg, double** res, casadi_int* iw, "
+                "double* w) {")
+_HPIPM_SETUP = re.compile(
+    r"int dim_size = d_ocp_qp_dim_memsize\(p->N\);\s*void \*dim_mem = malloc\(dim_size\);\s*"
+    r"struct d_ocp_qp_dim dim;\s*d_ocp_qp_dim_create\(p->N, &dim, dim_mem\);\s*d_ocp_qp_dim_set_all\([^;]*;\s*"
+    r"int qp_size = d_ocp_qp_memsize\(&dim\);\s*void \*qp_mem = malloc\(qp_size\);\s*struct d_ocp_qp qp;\s*"
+    r"d_ocp_qp_create\(&dim, &qp, qp_mem\);")
+_HPIPM_SETUP2 = re.compile(r"int qp_sol_size = d_ocp_qp_sol_memsize\(&dim\);.*?"
+                           r"d_ocp_qp_ipm_ws_create\(&dim, &myarg, &workspace, ipm_mem\);", re.S)
+_HPIPM_FREE = re.compile(r"\s*free\(ipm_mem\);\s*free\(ipm_arg_mem\);\s*free\(qp_sol_mem\);\s*free\(qp_mem\);\s*"
+                         r"free\(dim_mem\);")
+_HPIPM_KEEP = r"""
+/* mrctrl: HPIPM's dimensions, QP, solution, options and IPM workspace are created once per QP call site and
+   thread and kept (instead of malloc, create (which zeroes the blocks), free on every QP) */
+#define MRCTRL_HPIPM_SITES 8
+struct mrctrl_hpipm_keep {
+  const int* site;
+  struct d_ocp_qp_dim dim;
+  struct d_ocp_qp qp;
+  struct d_ocp_qp_sol qp_sol;
+  struct d_ocp_qp_ipm_arg myarg;
+  struct d_ocp_qp_ipm_ws workspace;
+};
+static __thread struct mrctrl_hpipm_keep mrctrl_hpipm_kept[MRCTRL_HPIPM_SITES];
+static struct mrctrl_hpipm_keep* mrctrl_hpipm_blocks(const struct casadi_hpipm_prob* p) {
+  int k;
+  struct mrctrl_hpipm_keep* c;
+  void *m[5];
+  for (k=0; k<MRCTRL_HPIPM_SITES; ++k) if (mrctrl_hpipm_kept[k].site == p->nx) return mrctrl_hpipm_kept + k;
+  for (k=0; k<MRCTRL_HPIPM_SITES; ++k) if (!mrctrl_hpipm_kept[k].site) break;
+  if (k == MRCTRL_HPIPM_SITES) return 0;
+  c = mrctrl_hpipm_kept + k;
+  m[0] = malloc(d_ocp_qp_dim_memsize(p->N));
+  if (!m[0]) return 0;
+  d_ocp_qp_dim_create(p->N, &c->dim, m[0]);
+  d_ocp_qp_dim_set_all((int*) (p->nx), (int*) (p->nu), (int*) (p->nbx), (int*) (p->nbu),
+    (int*) (p->ng), (int*) (p->ns), &c->dim);
+  m[1] = malloc(d_ocp_qp_memsize(&c->dim));
+  m[2] = malloc(d_ocp_qp_sol_memsize(&c->dim));
+  m[3] = malloc(d_ocp_qp_ipm_arg_memsize(&c->dim));
+  if (!m[1] || !m[2] || !m[3]) {
+    for (k=0; k<4; ++k) free(m[k]);
+    return 0;
+  }
+  d_ocp_qp_create(&c->dim, &c->qp, m[1]);
+  d_ocp_qp_sol_create(&c->dim, &c->qp_sol, m[2]);
+  d_ocp_qp_ipm_arg_create(&c->dim, &c->myarg, m[3]);
+  memcpy(&c->myarg, &p->hpipm_options, sizeof(struct d_ocp_qp_ipm_arg));
+  m[4] = malloc(d_ocp_qp_ipm_ws_memsize(&c->dim, &c->myarg));
+  if (!m[4]) {
+    for (k=0; k<4; ++k) free(m[k]);
+    return 0;
+  }
+  d_ocp_qp_ipm_ws_create(&c->dim, &c->myarg, &c->workspace, m[4]);
+  c->site = p->nx;
+  return c;
+}
+static int mrctrl_hpipm_no_blocks(struct casadi_hpipm_data* d) {
+  casadi_int i;
+  struct casadi_qp_data* d_qp = d->qp;
+  const struct casadi_qp_prob* p_qp = d->prob->qp;
+  for (i = 0; i < p_qp->nx; ++i) d_qp->x[i] = NAN;
+  if (d_qp->lam_x) for (i = 0; i < p_qp->nx; ++i) d_qp->lam_x[i] = 0;
+  if (d_qp->lam_a) for (i = 0; i < p_qp->na; ++i) d_qp->lam_a[i] = 0;
+  if (d_qp->f) d_qp->f[0] = NAN;
+  d->return_status = -1;
+  return 0;
+}
+"""
+
+
+def patch_hpipm_persistent(source: str) -> str:
+    """Keep HPIPM's five blocks (dimensions, QP, solution, options, IPM workspace) between QPs: CasADi 3.8's
+    generated call mallocs, creates (HPIPM zeroes each block) and frees them on every QP, so that every step
+    wrote the whole workspace and then ran HPIPM on memory fresh from the allocator (cache misses that grow with
+    N, once the blocks no longer fit in the core's cache). The patch creates them once per QP call site (the
+    site's static dimension arrays as key) and thread, with the call site's options, and reuses them (HPIPM
+    re-initialises its iterate on every solve: the answers are bit for bit the same). The blocks stay allocated
+    for the life of the process (per thread and call site: 0.3 MB at N = 20, 1.1 MB at N = 80 for the first
+    attempt, 0.4 / 1.4 MB for the retry's, allocated only once it has run). If they cannot be allocated the QP
+    is not run and its solution is NaN (the certificate fails). For the Python fast path only: the C export has
+    its own static workspace (:func:`controllers.export_mpc_c.patch_static_workspace`). Apply after
+    :func:`patch_hpipm_codegen`. Checks the patterns; refuses code of another form."""
+    start = source.find(_HPIPM_SOLVE)
+    end = source.find("\n}\n", start)
+    if start < 0:
+        return source
+    body = source[start:end]
+    defines = "".join(f"\n    #define {v} (c->{v})" for v in ("dim", "qp", "qp_sol", "myarg", "workspace"))
+    undefs = "".join(f"\n    #undef {v}" for v in ("dim", "qp", "qp_sol", "myarg", "workspace"))
+    body, n1 = _HPIPM_SETUP.subn(lambda m: "struct mrctrl_hpipm_keep* c = mrctrl_hpipm_blocks(p);\n"
+                                 "    if (!c) return mrctrl_hpipm_no_blocks(d);" + defines, body, count=1)
+    body, n2 = _HPIPM_SETUP2.subn("", body, count=1)
+    body, n3 = _HPIPM_FREE.subn(undefs, body, count=1)
+    if (n1, n2, n3) != (1, 1, 1) or re.search(r"\b(malloc|free)\s*\(", body):
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated casadi_hpipm_solve does not have the expected form; "
+                           "patch_hpipm_persistent knows CasADi 3.8")
+    return source[:start] + _HPIPM_KEEP + body + source[end:]
+
+
+def _shifted_rows(flat: Any, width: int, shift: Any, rows: int, last: int) -> Any:
+    """The (rows, width) matrix whose row k is row ``min(k + shift, last)`` of the node-by-node vector ``flat``
+    (row r = ``flat[r width : (r + 1) width]``) for a symbolic integer ``shift`` >= 0: one gather with computed
+    indices (linear in N; the log2(N) stages of a barrel shifter it replaces cost N log N)."""
+    first = ca.fmin(ca.DM(np.arange(rows)) + shift, last) * width  # (rows,): first element of each row
+    index = ca.repmat(first.T, width, 1) + ca.repmat(ca.DM(np.arange(width)), 1, rows)  # (width, rows)
+    return ca.reshape(flat[ca.vec(index)], width, rows).T
 
 
 @dataclass(frozen=True)
@@ -165,6 +329,7 @@ class StructuredRTI:
         coupled = int(cfg.rate_limit is not None or ocp.bounds.max_tilt is not None)
         self.hpipm_tolerance = HPIPM_TOLERANCE[coupled]
         self.certificate_tolerance = CERTIFICATE_TOLERANCE[coupled]
+        self.state_bounds = ocp.bounds.max_tilt is not None  # the only bound on states (k >= 1): the tilt
         self._functions: dict[Any, tuple[ca.Function, Any, Any]] = {}
         N, nx, nu = self.N, self.nx, self.nu
         # the buffers read and write these arrays in place: never rebind them
@@ -193,7 +358,7 @@ class StructuredRTI:
             f = self.build_function(reference if symbolic else None)
             compiled = f
             if self.ocp.config.compile:
-                compiled = compile_function(f, hpipm_flags(), patch_hpipm_codegen)  # one library, HPIPM linked
+                compiled = compile_function(f, hpipm_flags(), self.codegen_patch)  # one library, HPIPM linked
                 if compiled is f:  # not compiled: at least the model linearisation is (the rest in the VM)
                     compiled = self.build_function(reference if symbolic else None, compile_model=True)
             buf, trigger = compiled.buffer()
@@ -208,6 +373,21 @@ class StructuredRTI:
             self._functions[key] = (compiled, buf, trigger)  # the Function stays alive with its buffer
         self.function, self._buffer, self._trigger = self._functions[key]
         self.external_reference = not symbolic
+
+    def codegen_patch(self, source: str, persistent: bool = True) -> str:
+        """The patches of the generated C of :meth:`build_function`: :func:`patch_hpipm_codegen`,
+        :func:`patch_hpipm_projections`, :func:`patch_hpipm_free_states` when no state is bounded (no tilt
+        bound) and, with ``persistent`` (the Python fast path; the C export has its own static workspace),
+        :func:`patch_hpipm_persistent`."""
+        source = patch_hpipm_codegen(source)  # required: CasADi 3.8's generated call is wrong without it
+        optional = [patch_hpipm_projections] + ([] if self.state_bounds else [patch_hpipm_free_states])
+        for patch in optional + ([patch_hpipm_persistent] if persistent else []):
+            try:  # speed only: code of another CasADi version is compiled as it is, with a warning
+                source = patch(source)
+            except RuntimeError as exc:
+                warnings.warn(f"{exc}; the NMPC step is compiled without it (slower, the same answers)",
+                              CodegenWarning, stacklevel=2)
+        return source
 
     def build_function(self, reference: Any, compile_model: bool = False) -> ca.Function:
         """The step as one CasADi (MX) Function, not compiled: inputs ``scalars`` [t, has_previous,
@@ -254,18 +434,15 @@ class StructuredRTI:
         x0u = ca.vertcat(x0[0:5], yaw, x0[6:])
 
         # ---------------------------------------------------------------- 3. warm start
-        PX = ca.reshape(plan_X, nx, N + 1).T  # (N+1, 12)
-        PU = ca.reshape(plan_U, nu, N).T  # (N, n)
         elapsed = t - t0
         valid = ca.logic_and(has_plan > 0.5, ca.logic_and(elapsed >= 0, elapsed < N * dt))
         s = elapsed / dt
         m = ca.fmin(ca.fmax(ca.floor(s + 1e-9), 0), N)
         frac = ca.fmin(ca.fmax(s - m, 0), 1)
-        n_bits = max(1, int(math.ceil(math.log2(N + 1))))
-        X_lo = _barrel_shift(PX, m, N, n_bits)
+        X_lo = _shifted_rows(plan_X, nx, m, N + 1, N)
         X_hi = X_lo[[min(k + 1, N) for k in range(N + 1)], :]
         X_sh = X_lo * (1 - frac) + X_hi * frac
-        U_sh = _barrel_shift(PU, m, N - 1, n_bits)
+        U_sh = _shifted_rows(plan_U, nu, m, N, N - 1)
         X_cold = ca.repmat(ca.horzcat(x0u[0:6].T, ca.DM.zeros(1, 6)), N + 1, 1)
         Xw = ca.if_else(valid, X_sh, X_cold)
         Xw = ca.vertcat(x0u.T, Xw[1:, :])
@@ -457,12 +634,14 @@ class StructuredRTI:
         sol = conic(h=H, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         # every output is requested: CasADi 3.8's hpipm interface writes them all (a NULL output crashes)
         z, lam_a, lam_x, qp_cost = sol["x"], sol["lam_a"], sol["lam_x"], sol["cost"]
+        # (each term its own reduction, and a' lam_a as the row lam_a' a: no copy or transpose of A in C)
         Az = ca.mtimes(a, z)
-        primal = ca.mmax(ca.vertcat(lba - Az, Az - uba, lbx - z, z - ubx)) + 0 * qp_cost
-        stat = ca.mtimes(H, z) + g + ca.mtimes(a.T, lam_a) + lam_x
-        comp = ca.vertcat(ca.fmax(lam_x, 0) * (ubx - z), ca.fmax(-lam_x, 0) * (z - lbx),
-                          inequality * (ca.fmax(lam_a, 0) * (uba - Az) + ca.fmax(-lam_a, 0) * (Az - lba)))
-        dual = ca.fmax(ca.mmax(ca.fabs(stat)), ca.mmax(comp))
+        primal = ca.fmax(ca.fmax(ca.mmax(lba - Az), ca.mmax(Az - uba)),
+                         ca.fmax(ca.mmax(lbx - z), ca.mmax(z - ubx))) + 0 * qp_cost
+        stat = ca.mtimes(H, z) + g + ca.mtimes(lam_a.T, a).T + lam_x
+        comp_x = ca.fmax(lam_x, 0) * (ubx - z) + ca.fmax(-lam_x, 0) * (z - lbx)  # one factor is 0 in each
+        comp_a = inequality * (ca.fmax(lam_a, 0) * (uba - Az) + ca.fmax(-lam_a, 0) * (Az - lba))
+        dual = ca.fmax(ca.mmax(ca.fabs(stat)), ca.fmax(ca.mmax(comp_x), ca.mmax(comp_a)))
         return ca.Function(name, args, [z, primal, dual])
 
     # ------------------------------------------------------------------ running
