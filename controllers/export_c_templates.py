@@ -118,6 +118,18 @@ static casadi_int s_iw[${prefix}_qp_SZ_IW + 1];
 static casadi_real s_w[${prefix}_qp_SZ_W + 1];
 static casadi_real s_in[6];
 static casadi_real s_out[$n + 15];  /* [u (n), achieved (6), certificate, violation, error, wrench (6)] */
+$native_part
+/* The generated CasADi + DAQP allocation on s_in into s_out: 0 on success. */
+static int run_daqp(void) {
+    int mem, flag;
+    s_arg[0] = s_in;
+    s_res[0] = s_out;
+    mem = ${prefix}_qp_checkout();
+    if (mem < 0) return -1;
+    flag = ${prefix}_qp(s_arg, s_res, s_iw, s_w, mem);
+    ${prefix}_qp_release(mem);
+    return flag;
+}
 
 static ${prefix}_status safe(${prefix}_result *r, ${prefix}_status status) {
     int i;
@@ -128,7 +140,7 @@ static ${prefix}_status safe(${prefix}_result *r, ${prefix}_status status) {
 }
 
 ${prefix}_status ${prefix}_allocate(const double wrench[6], ${prefix}_result *r) {
-    int i, mem, flag;
+    int i, flag;
     r->certificate = NAN;
     r->violation = NAN;
     r->wrench_error = NAN;
@@ -136,12 +148,7 @@ ${prefix}_status ${prefix}_allocate(const double wrench[6], ${prefix}_result *r)
         if (!isfinite(wrench[i])) return safe(r, ${PREFIX}_INVALID_INPUT);
         s_in[i] = wrench[i];
     }
-    s_arg[0] = s_in;
-    s_res[0] = s_out;
-    mem = ${prefix}_qp_checkout();
-    if (mem < 0) return safe(r, ${PREFIX}_SOLVER_ERROR);
-    flag = ${prefix}_qp(s_arg, s_res, s_iw, s_w, mem);
-    ${prefix}_qp_release(mem);
+    flag = ${native_first}run_daqp();
     if (flag) return safe(r, ${PREFIX}_SOLVER_ERROR);  /* DAQP reported failure */
     r->certificate = s_out[$n + 6];
     r->violation = s_out[$n + 7];
@@ -514,7 +521,7 @@ ALL_CFLAGS = -std=c99 -I. -Idaqp $$(CFLAGS)
 LDLIBS = -lm
 LIB = lib$prefix.a
 DAQP_OBJS = daqp_static.o $daqp_objects
-OBJS = $prefix.o ${prefix}_qp.o $$(DAQP_OBJS)
+OBJS = $prefix.o ${prefix}_qp.o $native_object$$(DAQP_OBJS)
 HEADERS = $prefix.h ${prefix}_qp.h daqp_static_config.h $$(wildcard daqp/*.h)
 
 all: $$(LIB) allocate_cli
@@ -565,7 +572,7 @@ allocation. API and conventions: `$prefix.h`.
 Link your program with `lib$prefix.a -lm` and include `$prefix.h` (compile with `-I<this folder>`).
 
 Files: `$prefix.h/.c` (API and checks), `${prefix}_qp.c/.h` (CasADi $casadi_version generated allocation
-graph), `daqp_static.c` + `daqp_static_config.h` (DAQP with a static workspace), `daqp/` (DAQP
+graph), ${native_readme}`daqp_static.c` + `daqp_static_config.h` (DAQP with a static workspace), `daqp/` (DAQP
 $daqp_version sources and headers, MIT licence in `daqp/LICENSE`), `allocate_cli.c`, `allocate_bench.c`,
 `allocate_check.c` + `check/` (wrenches and the Python answers for `make check`),
 `Makefile`, `mrctrl_export.json` (manifest: format version, settings, SHA-256 of every file).

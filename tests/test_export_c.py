@@ -40,8 +40,10 @@ CASES = {
     "priorities": (HEXA, "default"),
     "failed": (HEXA.with_failed_rotors([0]), None),
     "failed_priorities": (HEXA.with_failed_rotors([3]), "default"),
+    # redundant (rank 4 < 6 rotors): Python's fast path takes its native C solver, the export the DAQP levels
+    "flat": (airframes.default(), None),
 }
-N_PER_CASE = 3000  # 4 cases x 3000 = 12,000 wrenches through the C program
+N_PER_CASE = 3000  # 5 cases x 3000 = 15,000 wrenches through the C program
 
 
 def wrench_set(alloc: QPAllocator, n: int, seed: int) -> np.ndarray:
@@ -286,3 +288,14 @@ def test_make_check_reproduces_the_python_answers(built):
         assert "0 status mismatches, 0 commands off" in proc.stdout
         rows = (export.out_dir / "check" / "expected.txt").read_text().splitlines()
         assert len(rows) > 200 and rows[-1].endswith("invalid_input")
+
+
+def test_a_redundant_layout_exports_the_native_solver_and_gives_the_python_commands_bit_for_bit(built):
+    """The flat Hexa X (rank 4 < 6 rotors): QPAllocator's fast path tries its native C solver first, so the
+    export does too (the DAQP levels alone are up to 5e-6 of hover off on extreme requests)."""
+    flat, tangential = built["flat"], built["nominal"]
+    assert any(f.endswith("_native.c") for f in flat.files)
+    assert not any(f.endswith("_native.c") for f in tangential.files)  # rank 6 = 6 rotors: one QP, no native
+    W = wrench_set(flat.allocator, 1000, seed=11)
+    U, _ = flat.run_cli(W)
+    np.testing.assert_array_equal(U, flat.allocator.allocate_batch(W).omega_squared)

@@ -54,6 +54,11 @@ _SOURCE = Path(__file__).with_name("native.c")
 _HOOK = "return casadi_f0(arg, res, iw, w, mem);"
 
 
+def native_source() -> str:
+    """The C source of the native allocation (``native.c``; compile with N, K, R and SLEW defined)."""
+    return _SOURCE.read_text()
+
+
 def solver_data(M: np.ndarray, Q: np.ndarray, x_pref: np.ndarray, T: np.ndarray, tolerance: float) -> np.ndarray:
     """The data of the solver part: M (r x k), Q (k x r), x_pref (k), T (r x r) column-major, then the attainment
     tolerance (scaled)."""
