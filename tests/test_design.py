@@ -513,3 +513,26 @@ def test_results_are_strict_json(vehicle):
     json.dumps(r.chosen.to_dict(), allow_nan=False)
     flat = evaluate_design(Design.uniform(HEXA, PNPNPN), vehicle)
     json.dumps(flat.to_dict(), allow_nan=False)  # infinite condition number -> null
+
+
+def test_the_search_on_a_dask_cluster_gives_the_in_process_answer(vehicle, dask_client):
+    """The reduced search's orbits evaluated in chunks by the workers of a LocalCluster of 2 processes: the same
+    evaluations, orbit for orbit and in the same order, the same counts, front and recommended design."""
+    space = DesignSpace.ring(6, spins=["PNPNPN", "NPNPNP", "PPNNPN"], cant_deg=(10.0, 20.0))
+    here = search(space, vehicle)
+    there = search(space, vehicle, client=dask_client)
+    assert [e.design.key for e in there.evaluations] == [e.design.key for e in here.evaluations]
+    assert [e.orbit_size for e in there.evaluations] == [e.orbit_size for e in here.evaluations]
+    for a, b in zip(here.evaluations, there.evaluations, strict=True):
+        assert (a.losses_survived, a.feasible) == (b.losses_survived, b.feasible)
+        assert a.lateral_authority == pytest.approx(b.lateral_authority, rel=1e-12, abs=1e-15)
+    assert (there.n_capabilities, there.n_failure_studies) == (here.n_capabilities, here.n_failure_studies)
+    assert [e.design.key for e in there.pareto] == [e.design.key for e in here.pareto]
+    assert there.chosen.design.key == here.chosen.design.key
+    with pytest.raises(InputError, match="client must be a Dask"):
+        search(space, vehicle, client="tcp://localhost:8786")
+
+
+def test_design_cli_refuses_negative_workers(tmp_path, capsys):
+    assert main(["design", "--workers", "-1", "--cant", "10", "--out", str(tmp_path / "d"), "--quiet"]) == 2
+    assert "--workers must be an integer >= 0" in capsys.readouterr().err

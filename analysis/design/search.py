@@ -17,9 +17,11 @@
 ``reduce=False`` is the unreduced exhaustive search: every labelled design of the orbits is evaluated as it is
 (failure study included) and the same orientation rule is applied by looking the orientations up among them;
 on a space closed under the symmetries (all spin orders x all cant signs) it must give the same front
-(the tests and ``bench/bench_design.py`` check it). Every orbit is evaluated independently of the others, so a
-parallel engine (the campaign issue's Dask) plugs in at the loop over orbits in :func:`search` (map
-:func:`evaluate_orbit` over the representatives); the code here is single-process.
+(the tests and ``bench/bench_design.py`` check it). Every orbit is evaluated independently of the others: with
+``client`` (a Dask ``distributed.Client``: an embedded ``LocalCluster`` or any running cluster) the reduced
+search maps :func:`evaluate_orbit` over the orbits' representatives in chunks on the cluster's workers (the
+unreduced one, a check of the reduction, stays in this process); the answer is the same as in-process, orbit
+for orbit, in the same order.
 """
 
 from __future__ import annotations
@@ -197,6 +199,43 @@ def evaluate_orbit(design: Design, group: SymmetryGroup, vehicle: Vehicle, const
                            authority_threshold=authority_threshold)
 
 
+def _evaluate_chunk(representatives: Sequence[Design], group: SymmetryGroup, vehicle: Vehicle,
+                    constraints: Constraints, authority_threshold: float, failures: str
+                    ) -> tuple[list[DesignEvaluation], int, int]:
+    """:func:`evaluate_orbit` of each representative (a task on a Dask worker): the evaluations and the
+    numbers of capability objects and failure studies they took."""
+    count = _Counter()
+    out = [evaluate_orbit(d, group, vehicle, constraints, authority_threshold=authority_threshold,
+                          failures=failures, counter=count) for d in representatives]
+    return out, count.capabilities, count.failure_studies
+
+
+def _evaluate_on_cluster(client: Any, representatives: list[Design], group: SymmetryGroup, vehicle: Vehicle,
+                         constraints: Constraints, threshold: float, mode: str, count: _Counter,
+                         bar: Any) -> list[DesignEvaluation]:
+    """The orbits' evaluations by :func:`_evaluate_chunk` tasks on ``client``'s workers (about four chunks per
+    worker, so that a slow chunk does not hold the others), in the order of ``representatives``."""
+    from distributed import as_completed
+
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    size = max(1, -(-len(representatives) // (4 * workers)))
+    chunks = [representatives[i:i + size] for i in range(0, len(representatives), size)]
+    futures = [client.submit(_evaluate_chunk, c, group, vehicle, constraints, threshold, mode, pure=False)
+               for c in chunks]
+    where = {f.key: i for i, f in enumerate(futures)}
+    results: list[list[DesignEvaluation] | None] = [None] * len(chunks)
+    try:
+        for fut in as_completed(futures):
+            evals, caps, studies = fut.result()
+            results[where[fut.key]] = evals
+            count.capabilities += caps
+            count.failure_studies += studies
+            bar.update(len(evals))
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+    return [e for chunk in results for e in (chunk or [])]
+
+
 def _orbits(space: DesignSpace, group: SymmetryGroup) -> dict[tuple, list[Design]]:
     orbits: dict[tuple, list[Design]] = {}
     for d in space.designs():
@@ -206,11 +245,15 @@ def _orbits(space: DesignSpace, group: SymmetryGroup) -> dict[tuple, list[Design
 
 def search(space: DesignSpace, vehicle: Vehicle | None = None, *, constraints: Constraints | None = None,
            objectives: str | Iterable[str] | None = None, reduce: bool = True, failures: str | bool = "all",
-           authority_threshold: float | None = None, progress: bool = False) -> DesignSearchResult:
+           authority_threshold: float | None = None, progress: bool = False,
+           client: Any = None) -> DesignSearchResult:
     """Exhaustive search of ``space`` on ``vehicle`` (default: the default vehicle's parameters); see the module
     docstring. ``failures`` (:data:`FAILURE_MODES`): which designs get the rotor-failure study ("none": then
     "losses" and "margin" cannot be objectives). ``progress`` shows a tqdm bar on stderr (when it is a
-    terminal)."""
+    terminal). ``client``: a Dask ``distributed.Client`` whose workers evaluate the orbits of the reduced
+    search (None: this process)."""
+    if client is not None and not callable(getattr(client, "submit", None)):
+        raise InputError(f"client must be a Dask distributed.Client, got {type(client).__name__}")
     if not isinstance(space, DesignSpace):
         raise InputError(f"space must be a DesignSpace, got {type(space).__name__}")
     veh = Vehicle.from_airframe() if vehicle is None else vehicle
@@ -238,7 +281,12 @@ def search(space: DesignSpace, vehicle: Vehicle | None = None, *, constraints: C
     total = len(orbits) if reduce else sum(len(group.orbit(m[0])) for m in orbits.values())
     show = bool(progress) and sys.stderr.isatty()  # a bar only on a terminal
     with tqdm(total=total, disable=not show, desc=desc, unit="design" if not reduce else "class") as bar:
-        for members in orbits.values():  # <- the parallel map (Dask) goes over this loop
+        if reduce and client is not None:
+            reps = [members[0] for members in orbits.values()]
+            found = _evaluate_on_cluster(client, reps, group, veh, cons, threshold, mode, count, bar)
+            evaluations = [replace(e, orbit=tuple(members), orbit_size=len(members))
+                           for e, members in zip(found, orbits.values(), strict=True)]
+        for members in orbits.values() if client is None or not reduce else ():
             if reduce:
                 e = evaluate_orbit(members[0], group, veh, cons, authority_threshold=threshold,
                                    failures=mode, counter=count)

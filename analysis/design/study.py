@@ -148,7 +148,7 @@ def design_study(space: DesignSpace, vehicle: Vehicle | None = None, *, constrai
                  refine_max_tilt_deg: float | None = None, refine_starts: int = 8, sensitivity: bool = True,
                  sensitivity_thrust_to_weight: float | None = None,
                  references: Sequence[tuple[str, Airframe]] = (), authority_threshold: float | None = None,
-                 progress: bool = False) -> DesignStudy:
+                 progress: bool = False, client: Any = None) -> DesignStudy:
     """Run the study of the module docstring.
 
     ``refine``: the refinement objectives in order (empty, or fewer than six rotors: no refinement);
@@ -156,7 +156,8 @@ def design_study(space: DesignSpace, vehicle: Vehicle | None = None, *, constrai
     the largest tilt in the space); ``refine_starts``: how many discrete front designs are refined (one per group
     of designs equal in every objective; the most losses survived first, then the most robust losses, the most
     lateral authority); ``sensitivity_thrust_to_weight``: the higher ratio (default 3, or 1.5 x the vehicle's
-    flat ratio when that is already above 3).
+    flat ratio when that is already above 3). ``client``: a Dask ``distributed.Client`` for the searches
+    (:func:`~analysis.design.search.search`).
     """
     t0 = time.perf_counter()
     veh = Vehicle.from_airframe() if vehicle is None else vehicle
@@ -167,7 +168,7 @@ def design_study(space: DesignSpace, vehicle: Vehicle | None = None, *, constrai
         raise InputError(f"refine objectives must be among {REFINE_OBJECTIVES}, got {list(steps_names)!r}")
     cons = constraints if constraints is not None else Constraints(max_tilt_deg=space.max_tilt_deg)
     result = search(space, veh, constraints=cons, objectives=objs, authority_threshold=authority_threshold,
-                    progress=progress)
+                    progress=progress, client=client)
     tilt_limit = refine_max_tilt_deg
     if tilt_limit is None:
         tilt_limit = cons.max_tilt_deg if cons.max_tilt_deg is not None else space.max_tilt_deg
@@ -204,7 +205,7 @@ def design_study(space: DesignSpace, vehicle: Vehicle | None = None, *, constrai
                   veh.scaled(thrust_to_weight=ttw, n_rotors=space.n_rotors))]
         for name, v in cases:
             r = search(space, v, constraints=cons, objectives=objs, failures="hovering",
-                       authority_threshold=authority_threshold, progress=progress)
+                       authority_threshold=authority_threshold, progress=progress, client=client)
             base = None
             if chosen is not None:
                 base = evaluate_design(chosen.design, v, cons, authority_threshold=result.authority_threshold,

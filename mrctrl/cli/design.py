@@ -23,6 +23,7 @@ none is (the files are written either way), 2 on bad input.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from typing import Any
@@ -73,6 +74,13 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                    help="the higher thrust-to-weight ratio of the sensitivity search (default 3)")
     add_authority_threshold(p)
     p.add_argument("--no-figure", action="store_true", help="skip pareto.png")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=0, metavar="N",
+                       help="evaluate the design classes on an embedded Dask cluster of N worker processes "
+                            "(default 0: in this process; worth it for spaces of many thousand designs)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="evaluate them on the running Dask cluster whose scheduler is at ADDRESS "
+                            "(tcp://HOST:PORT; its workers run the same mrctrl)")
     p.add_argument("--json", action="store_true", help="print the study summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, help="output folder")
@@ -160,7 +168,15 @@ def run(args: argparse.Namespace) -> int:
 
     out = prepare_output_dir(args.out)  # before the long work
     inputs = build_study_inputs(args)
-    study = design_study(**inputs, progress=not args.quiet and sys.stderr.isatty())
+    if isinstance(args.workers, bool) or args.workers < 0:
+        raise InputError(f"--workers must be an integer >= 0 (0: in this process), got {args.workers!r}")
+    cluster: Any = contextlib.nullcontext(None)
+    if args.scheduler is not None or args.workers > 0:
+        from controllers.campaign import local_client, remote_client
+
+        cluster = remote_client(args.scheduler) if args.scheduler is not None else local_client(args.workers)
+    with cluster as client:
+        study = design_study(**inputs, progress=not args.quiet and sys.stderr.isatty(), client=client)
     files = write_study(study, out, figure=not args.no_figure,
                         cli_options={k: v for k, v in vars(args).items() if k != "func"})
     if args.json:
