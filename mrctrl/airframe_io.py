@@ -35,11 +35,12 @@ from .airframe import Airframe, Rotor, airframe_from_layout, is_real_number
 from .conventions import rad_s_to_rpm, rpm_to_rad_s
 from .errors import AirframeError
 from .geometry import Layout
+from .tomlfile import read_toml
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover
-    import tomli as tomllib
+    pass
 
 _SCALAR_KEYS = {"name", "mass", "inertia", "thrust_coefficient", "drag_coefficient", "rotor_inertia", "omega_min",
                 "omega_max", "body_drag", "failed_rotors"}
@@ -156,22 +157,7 @@ def airframe_from_dict(data: dict[str, Any], source: str = "airframe") -> Airfra
 def load_airframe(path: str | Path) -> Airframe:
     """Read an airframe TOML file; errors name the file and the offending key or value."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise AirframeError(f"cannot read airframe file {str(path)!r}: {exc.strerror or exc}") from exc
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise AirframeError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise AirframeError(f"{path}: invalid TOML: {exc}") from exc
-    except RecursionError as exc:
-        raise AirframeError(f"{path}: invalid TOML: nested too deeply") from exc
-    except ValueError as exc:  # e.g. an integer of more than 4300 digits
-        raise AirframeError(f"{path}: invalid TOML: {exc}") from exc
+    data = read_toml(path, "airframe file", AirframeError)
     return airframe_from_dict(data, source=str(path))
 
 

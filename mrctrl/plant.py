@@ -57,11 +57,12 @@ from .airframe import Airframe
 from .conventions import GRAVITY, N_QUATERNION_STATES, quaternion_to_rotation
 from .errors import InputError
 from .geometry import movement_matrix_from_geometry
+from .tomlfile import read_toml
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover
-    import tomli as tomllib
+    pass
 
 _SQRT_EPS = 1e-3  # rad/s: the model's smoothing of sqrt(u) at a stopped rotor (mrctrl.model)
 
@@ -305,16 +306,7 @@ def plant_from_dict(data: dict[str, Any], source: str = "plant") -> PlantModel:
 def load_plant(path: str | Path) -> PlantModel:
     """Read a plant TOML file (the form of :meth:`PlantModel.to_dict`); errors name the file and the key."""
     p = Path(path)
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read plant file {str(p)!r}: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
-    try:
-        data = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, RecursionError, ValueError) as exc:
-        raise InputError(f"{p}: invalid TOML: {exc}") from exc
+    data = read_toml(p, "plant file")
     data.setdefault("name", p.stem)
     return plant_from_dict(data, str(p))
 

@@ -52,15 +52,16 @@ from mrctrl.errors import InputError, MrctrlError
 from mrctrl.plant import PLANTS, PlantModel, get_plant, parse_delay
 from mrctrl.references import ALIASES
 from mrctrl.results import json_safe
+from mrctrl.tomlfile import read_toml
 from mrctrl.wind import parse_wind_spec
 
 from ..mpc.config import SOLVER_NAMES
 from ..tracking import TRAJECTORIES, TrackingScenario
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover
-    import tomli as tomllib
+    pass
 
 SPEC_KEYS: tuple[str, ...] = ("name", "duration", "seeds", "trajectories", "gusts", "controllers", "plants",
                               "delays", "observer", "lost_threshold", "airframes", "exclude")
@@ -250,16 +251,7 @@ class CampaignSpec:
 def load_spec(path: str | Path) -> CampaignSpec:
     """Read a campaign spec TOML file (module docstring); InputError naming the file and the entry."""
     p = Path(path)
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read campaign spec {str(p)!r}: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
-    try:
-        data = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, RecursionError, ValueError) as exc:
-        raise InputError(f"{p}: invalid TOML: {exc}") from exc
+    data = read_toml(p, "campaign spec")
     return _from_dict(data, p.resolve().parent, str(p), p.stem)
 
 
