@@ -73,6 +73,7 @@ from mrctrl.airframe import Airframe
 from mrctrl.codegen import cache_dir, compiler
 from mrctrl.conventions import WRENCH_LABELS
 from mrctrl.errors import InputError, MrctrlError
+from mrctrl.output import write_bytes
 
 from . import export_c_templates as T
 
@@ -152,12 +153,8 @@ def find_daqp_source(daqp_source: str | os.PathLike[str] | None = None, *, downl
                     ok, detail = digest == DAQP_SDIST_SHA256, f"sha256 {digest}, expected {DAQP_SDIST_SHA256}"
             except (OSError, subprocess.TimeoutExpired) as exc:
                 ok, detail = False, str(exc)
-            if ok:
-                fd, staged = tempfile.mkstemp(dir=cached.parent, suffix=".tmp")
-                os.close(fd)
-                shutil.copyfile(Path(tmp) / _sdist_name(), staged)
-                os.replace(staged, cached)  # atomic: parallel exports may download the same file
-                return cached
+            if ok:  # atomic: parallel exports may download the same file
+                return write_bytes(cached, (Path(tmp) / _sdist_name()).read_bytes())
             tried.append(f"`{' '.join(cmd[2:])}` ({detail or 'failed'})")
     raise ExportError(f"DAQP {DAQP_VERSION} sources not found (tried: {'; '.join(tried)}). Get them with "
                       f"`pip download daqp=={DAQP_VERSION} --no-binary daqp --no-deps -d DIR` and pass "
@@ -400,19 +397,6 @@ def _native_code(alloc: QPAllocator, prefix: str) -> str | None:
             f"  return mrctrl_native_call(wrench, 0, s_native_data, out);\n}}\n")
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _prepare_out_dir(out_dir: Path) -> list[str]:
     """Files of a previous export in ``out_dir`` (to remove if no longer written); refuses foreign folders."""
     if out_dir.exists() and not out_dir.is_dir():
@@ -561,7 +545,7 @@ def export_allocator_c(airframe: Airframe, out_dir: str | os.PathLike[str], *, p
 
     out.mkdir(parents=True, exist_ok=True)
     for rel, data in files.items():
-        _write_atomic(out / rel, data)
+        write_bytes(out / rel, data)
     for rel in old_files:  # stale files of an earlier export (another prefix)
         target = (out / rel).resolve()
         if rel not in files and out.resolve() in target.parents and target.is_file():
@@ -580,7 +564,7 @@ def export_allocator_c(airframe: Airframe, out_dir: str | os.PathLike[str], *, p
         "daqp_source_sha256": hashlib.sha256(source.read_bytes()).hexdigest() if source.is_file() else None,
         "files": {rel: hashlib.sha256(data).hexdigest() for rel, data in sorted(files.items())},
     }
-    _write_atomic(out / MANIFEST_NAME, (json.dumps(manifest, indent=2, default=str) + "\n").encode())
+    write_bytes(out / MANIFEST_NAME, (json.dumps(manifest, indent=2, default=str) + "\n").encode())
     return CExport(out_dir=out, prefix=prefix, header=out / f"{prefix}.h", files=(*sorted(files), MANIFEST_NAME),
                    airframe_name=airframe.name, n_rotors=n, failed_rotors=tuple(airframe.failed_rotors),
                    priorities=tuple(levels), u_min=p.u_min, u_max=p.u_max, safe_command=safe_command,

@@ -84,6 +84,7 @@ from mrctrl.codegen import compiler
 from mrctrl.conventions import N_QUATERNION_STATES
 from mrctrl.errors import InputError
 from mrctrl.model import build_model
+from mrctrl.output import write_bytes
 from mrctrl.references import has_symbolic_form, reference_states
 from mrctrl.results import json_safe
 
@@ -99,7 +100,7 @@ from .export_c import (
     missing_build_tools,
 )
 from .mpc import NMPC, FallbackSource, MPCStatus
-from .mpc.step import HPIPM_RETRY, StructuredRTI
+from .mpc.step import HPIPM_NO_ANSWER_C, HPIPM_RETRY, StructuredRTI
 from .observer import DisturbanceObserver
 
 EXPORT_FORMAT_VERSION: int = 1
@@ -286,18 +287,7 @@ def patch_static_workspace(code: str, prefix: str) -> str:
 /* mrctrl: HPIPM's blocks come from the export's static workspace ({prefix}.c), not the heap */
 void {prefix}_hpipm_reset(void);
 void *{prefix}_hpipm_take(size_t bytes);
-static int {prefix}_hpipm_no_workspace(struct casadi_hpipm_data* d) {{
-  casadi_int i;
-  struct casadi_qp_data* d_qp = d->qp;
-  const struct casadi_qp_prob* p_qp = d->prob->qp;
-  for (i = 0; i < p_qp->nx; ++i) d_qp->x[i] = NAN;
-  if (d_qp->lam_x) for (i = 0; i < p_qp->nx; ++i) d_qp->lam_x[i] = 0;
-  if (d_qp->lam_a) for (i = 0; i < p_qp->na; ++i) d_qp->lam_a[i] = 0;
-  if (d_qp->f) d_qp->f[0] = NAN;
-  d->return_status = -1;
-  return 0;
-}}
-"""
+""" + HPIPM_NO_ANSWER_C.replace("mrctrl_hpipm_no_blocks", f"{prefix}_hpipm_no_workspace")
     code = code[:start] + helper + body + code[end:]
     for word in ("malloc", "calloc", "realloc", "free"):
         if re.search(r"\b" + word + r"\s*\(", code):
@@ -366,24 +356,6 @@ def reference_samples(reference: Any, t: float, horizon: int, dt: float) -> np.n
     samples a reference without a symbolic form)."""
     refs, acc = reference_states(reference, t + dt * np.arange(horizon + 1))
     return np.hstack([refs, acc])
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: a unique temporary file beside it (mode 0o666 minus the umask),
-    flushed to disk, then renamed into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{os.urandom(4).hex()}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if tmp.exists():
-            tmp.unlink()
-        raise
 
 
 def _triple(values: Any) -> str:
@@ -837,7 +809,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
     }
     out.mkdir(parents=True, exist_ok=True)
     for rel, data in files.items():
-        _write_atomic(out / rel, data)
+        write_bytes(out / rel, data)
     for rel in old_files:  # stale files of an earlier export (another prefix)
         target = (out / rel).resolve()
         if rel not in files and out.resolve() in target.parents and target.is_file():
@@ -870,7 +842,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
         "check": {**check_info, "tolerance_of_omega_max_squared": CHECK_TOLERANCE},
         "files": {rel: hashlib.sha256(data).hexdigest() for rel, data in sorted(files.items())},
     }
-    _write_atomic(out / MANIFEST_NAME, (json.dumps(json_safe(manifest), indent=2, allow_nan=False) + "\n").encode())
+    write_bytes(out / MANIFEST_NAME, (json.dumps(json_safe(manifest), indent=2, allow_nan=False) + "\n").encode())
     return MPCExport(out_dir=out, prefix=prefix, header=out / f"{prefix}.h", files=(*sorted(files), MANIFEST_NAME),
                      airframe_name=af.name, n_rotors=n, failed_rotors=tuple(af.failed_rotors), horizon=N, dt=cfg.dt,
                      period=cfg.period, sampled_reference=sampled, reference=describe, observer=bool(obs["observer"]),

@@ -60,7 +60,6 @@ import json
 import math
 import os
 import re
-import secrets
 import shutil
 import signal
 import struct
@@ -75,6 +74,7 @@ from pathlib import Path
 import casadi as ca
 
 from .errors import InputError
+from .output import write_bytes
 
 DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
 DEFAULT_COMPILE_TIMEOUT: float = 120.0
@@ -402,21 +402,8 @@ def _publish(folder: Path, stem: str, data: bytes, meta: dict[str, object]) -> P
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to a unique temporary file beside ``path`` (mode 0o666 minus the umask) and rename it."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    """Write ``data`` to ``path`` atomically (:func:`mrctrl.output.write_bytes`: mode 0o666 minus the umask)."""
+    write_bytes(path, data)
 
 
 def _evict(manifest: Path, lib: Path | None) -> None:

@@ -69,21 +69,34 @@ def _staging(path: Path) -> Path:
     return path.parent / f".{path.name}.partial-{os.getpid()}-{secrets.token_hex(3)}"
 
 
-def write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (a temporary file in the same folder, then ``os.replace``)."""
+def write_bytes(path: str | Path, data: bytes, *, mode: int | None = None) -> Path:
+    """Write ``data`` to ``path`` atomically: a unique temporary file beside it (created exclusively, mode 0o666
+    minus the umask, or ``mode``), flushed to disk, then ``os.replace``; nothing is left behind on failure.
+    The one atomic writer of the files mrctrl keeps (results, reports, exports, the compiled-code cache)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.parent / f".{p.name}.tmp-{os.getpid()}-{secrets.token_hex(3)}"
+    tmp = p.parent / f".{p.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666)
     try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        if mode is not None:
+            os.chmod(tmp, mode)
         os.replace(tmp, p)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
     return p
+
+
+def write_text(path: str | Path, text: str, *, mode: int | None = None) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`write_bytes`)."""
+    return write_bytes(path, text.encode("utf-8"), mode=mode)
 
 
 def save_figure(fig: Any, path: str | Path, **savefig_kwargs: Any) -> Path:

@@ -68,7 +68,6 @@ import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Mapping
 from importlib import metadata
 from pathlib import Path
@@ -80,6 +79,7 @@ from .airframe import Airframe, Rotor
 from .airframes import BODY_DRAG, DEFAULT_MASS, INERTIA, MAX_RPM, ROTOR_INERTIA
 from .conventions import rad_s_to_rpm, rpm_to_rad_s
 from .errors import AirframeError
+from .output import write_text
 
 SCHEMA_VERSION: int = 1
 """Version of the ``# mrctrl.KEY = JSON`` comment schema written by :func:`write_px4_params`."""
@@ -241,23 +241,8 @@ def write_px4_params(airframe: Airframe, path: str | os.PathLike[str], *, vehicl
     """
     text = px4_params_text(airframe, vehicle_id, component_id)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     mode = path.stat().st_mode & 0o777 if path.exists() else 0o644
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    return write_text(path, text, mode=mode)
 
 
 # ---------------------------------------------------------------------------------------------- import

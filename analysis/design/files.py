@@ -42,6 +42,7 @@ import tomli_w
 from mrctrl.airframe_io import airframe_to_dict
 from mrctrl.conventions import rad_s_to_rpm
 from mrctrl.errors import InputError
+from mrctrl.output import write_bytes
 from mrctrl.results import json_safe
 
 from .objectives import OBJECTIVES, DesignEvaluation
@@ -87,22 +88,8 @@ def prepare_output_dir(out_dir: str | os.PathLike[str]) -> Path:
 
 
 def write_atomic(path: Path, data: str | bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Write ``data`` (text as UTF-8) to ``path`` atomically, mode 0o644 (:func:`mrctrl.output.write_bytes`)."""
+    return write_bytes(path, data.encode("utf-8") if isinstance(data, str) else data, mode=0o644)
 
 
 def _fmt(x: Any, digits: int = 4) -> str:

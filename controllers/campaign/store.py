@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from mrctrl.errors import InputError
-from mrctrl.output import check_output_folder, document, mrctrl_version, read_document, write_json
+from mrctrl.output import check_output_folder, document, mrctrl_version, read_document, write_bytes, write_json
 
 from ..tracking import TrackingMetrics
 from .spec import CampaignRun, CampaignSpec, canonical_json, sha256, spec_differences
@@ -115,18 +115,7 @@ def write_run(out: Path, run: CampaignRun, row: dict[str, Any]) -> Path:
            "params_sha256": run.params_sha256, "params": run.params, "axes": run.axes, "command": run.command,
            "row": row}
     doc["sha256"] = sha256(doc)
-    path = run_path(out, run.key)
-    tmp = path.parent / f".{run.key}.{os.getpid()}-{secrets.token_hex(3)}.tmp"
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(canonical_json(doc))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    return write_bytes(run_path(out, run.key), canonical_json(doc))
 
 
 def read_run(out: Path, run: CampaignRun) -> tuple[str, dict[str, Any] | None]:

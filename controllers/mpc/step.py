@@ -197,6 +197,22 @@ _HPIPM_SETUP2 = re.compile(r"int qp_sol_size = d_ocp_qp_sol_memsize\(&dim\);.*?"
                            r"d_ocp_qp_ipm_ws_create\(&dim, &myarg, &workspace, ipm_mem\);", re.S)
 _HPIPM_FREE = re.compile(r"\s*free\(ipm_mem\);\s*free\(ipm_arg_mem\);\s*free\(qp_sol_mem\);\s*free\(qp_mem\);\s*"
                          r"free\(dim_mem\);")
+HPIPM_NO_ANSWER_C = """\
+static int mrctrl_hpipm_no_blocks(struct casadi_hpipm_data* d) {
+  casadi_int i;
+  struct casadi_qp_data* d_qp = d->qp;
+  const struct casadi_qp_prob* p_qp = d->prob->qp;
+  for (i = 0; i < p_qp->nx; ++i) d_qp->x[i] = NAN;
+  if (d_qp->lam_x) for (i = 0; i < p_qp->nx; ++i) d_qp->lam_x[i] = 0;
+  if (d_qp->lam_a) for (i = 0; i < p_qp->na; ++i) d_qp->lam_a[i] = 0;
+  if (d_qp->f) d_qp->f[0] = NAN;
+  d->return_status = -1;
+  return 0;
+}
+"""
+"""C: when HPIPM's blocks cannot be had, the QP is not run: its solution NaN (the certificate fails), the
+multipliers zero, status -1 (``mrctrl_hpipm_no_blocks``; the C export renames it)."""
+
 _HPIPM_KEEP = r"""
 /* mrctrl: HPIPM's dimensions, QP, solution, options and IPM workspace are created once per QP call site and
    thread and kept (instead of malloc, create (which zeroes the blocks), free on every QP) */
@@ -243,18 +259,7 @@ static struct mrctrl_hpipm_keep* mrctrl_hpipm_blocks(const struct casadi_hpipm_p
   c->site = p->nx;
   return c;
 }
-static int mrctrl_hpipm_no_blocks(struct casadi_hpipm_data* d) {
-  casadi_int i;
-  struct casadi_qp_data* d_qp = d->qp;
-  const struct casadi_qp_prob* p_qp = d->prob->qp;
-  for (i = 0; i < p_qp->nx; ++i) d_qp->x[i] = NAN;
-  if (d_qp->lam_x) for (i = 0; i < p_qp->nx; ++i) d_qp->lam_x[i] = 0;
-  if (d_qp->lam_a) for (i = 0; i < p_qp->na; ++i) d_qp->lam_a[i] = 0;
-  if (d_qp->f) d_qp->f[0] = NAN;
-  d->return_status = -1;
-  return 0;
-}
-"""
+""" + HPIPM_NO_ANSWER_C
 
 
 def patch_hpipm_persistent(source: str) -> str:
