@@ -20,6 +20,7 @@ with the disturbance observer feeding its disturbance parameter, same initial st
 from __future__ import annotations
 
 import argparse
+import collections
 import math
 import platform
 import sys
@@ -127,15 +128,28 @@ class DoMPCController:
         return _Step(command, time.perf_counter() - start, str(stats.get("return_status", "")), not ok)
 
 
+IDLE_SPEED_FRACTION: list[float | None] = [None]  # --idle-speed-fraction (None: the NMPC's default)
+
+
 def run(solver: str, duration: float, horizon: int = HORIZON) -> dict[str, Any]:
+    """One closed loop. ``solver``: an NMPC solver, ``do-mpc``, or ``fast:hpipm`` / ``fast:hpipm+polish`` (the
+    fast step with another QP path, :data:`controllers.mpc.step.QP_PATHS`: HPIPM alone is the step before the
+    Riccati active-set solver)."""
     af = airframes.default()
     reference = FigureEight()
     t0 = time.perf_counter()
+    extra = {} if IDLE_SPEED_FRACTION[0] is None else {"idle_speed_fraction": IDLE_SPEED_FRACTION[0]}
     if solver == "do-mpc":
         controller: Any = DoMPCController(reference)
     else:
-        controller = NMPC(af, horizon=horizon, dt=DT, reference=reference, solver=solver, control_period=PERIOD,
-                          observer=True)
+        name, _, path = solver.partition(":")
+        controller = NMPC(af, horizon=horizon, dt=DT, reference=reference, solver=name, control_period=PERIOD,
+                          observer=True, **extra)
+        if path:
+            backend = controller._backend
+            backend.qp_path = path
+            backend._functions.clear()
+            backend.set_reference(reference)
     build = time.perf_counter() - t0
     sim = simulate(af, duration, x0=reference.initial_state(), controller=controller,
                    wind=parse_wind_spec(GUST, SEED))
@@ -179,19 +193,23 @@ def scaling_table(cells: dict[tuple[str, int], Any], horizons: list[int], solver
 
 
 def agreement(cells: dict[tuple[str, int], Any], horizons: list[int]) -> str:
-    """Largest difference of the applied inputs (1 kHz log) between the fast and the dense RTI over the same
-    closed loop (both deterministic: the same iterate gives the same run)."""
-    parts = []
-    for n in horizons:
-        a, b = cells.get(("fast", n)), cells.get(("rti-dense", n))
-        if a is None or b is None:
-            continue
-        scale = airframes.default().omega_max ** 2
-        diff = max(float(np.abs(ra["omega_squared"] - rb["omega_squared"]).max())
-                   for ra, rb in zip(a["runs"], b["runs"], strict=True)) / scale
-        parts.append(f"N = {n}: {diff:.1e}")
-    return ("Applied inputs, fast vs rti-dense over the same closed loops (max |difference| / omega_max^2): "
-            + ", ".join(parts) + ".") if parts else ""
+    """Largest difference of the applied inputs (1 kHz log) between each fast variant and the dense RTI over the
+    same closed loop (both deterministic: the same iterate gives the same run)."""
+    lines = []
+    for fast in sorted({name for name, _ in cells if name.startswith("fast")}):
+        parts = []
+        for n in horizons:
+            a, b = cells.get((fast, n)), cells.get(("rti-dense", n))
+            if a is None or b is None:
+                continue
+            scale = airframes.default().omega_max ** 2
+            diff = max(float(np.abs(ra["omega_squared"] - rb["omega_squared"]).max())
+                       for ra, rb in zip(a["runs"], b["runs"], strict=True)) / scale
+            parts.append(f"N = {n}: {diff:.1e}")
+        if parts:
+            lines.append(f"Applied inputs, {fast} vs rti-dense over the same closed loops (max |difference| / "
+                         "omega_max^2): " + ", ".join(parts) + ".")
+    return "\n".join(lines)
 
 
 def breakdown(horizon: int, repeats: int = 400) -> str:
@@ -255,17 +273,25 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
 
     lin = compile_function(pieces["linearisation"])
     qp = compile_function(pieces["qp"], hpipm_flags(), backend.codegen_patch)  # patched as in the step
+    lq = compile_function(pieces["lq"], hpipm_flags(), backend.codegen_patch)  # riccati.c, as in the step
+    lq_data = [np.array(v, dtype=float).ravel(order="F") for v in ca.Function(
+        "bench_lq_data", pieces["inputs"], pieces["lq_args"])(*ins)] + [np.zeros(pieces["lq"].nnz_in(7))]
     lin_time = buffered(lin, data[:4])
     qp_time = buffered(qp, data[4:])
+    lq_time = buffered(lq, lq_data)
+    sources = collections.Counter(r.raw_status.split(":")[0] for r in results)
     rows = [("whole step (NMPC.step)", step_time), ("observer update (Python + compiled RK4)", observer_time),
             ("NMPC Python around the call (checks, plan, result object)", step_time - call_time - observer_time),
             ("compiled call (one Function.buffer call)", call_time),
             ("- model linearisation (mapped RK4 + Jacobians)", lin_time),
-            ("- HPIPM solve + KKT certificate (first attempt)", qp_time),
-            ("- reference, targets, shift, QP data, full step, cost", call_time - lin_time - qp_time)]
+            ("- Riccati active-set solver (riccati.c; no bound active: one solve)", lq_time),
+            ("- reference, targets, shift, QP data, certificate, full step, cost", call_time - lin_time - lq_time),
+            ("(not run when the active-set answer is certified: HPIPM solve + KKT certificate, first attempt)",
+             qp_time)]
     lines = [f"Fast step at N = {horizon} ({backend.structure['n_variables']} QP variables, "
-             f"{backend.structure['n_constraints']} equality rows): medians over a 4 s closed loop; the "
-             "linearisation and the HPIPM solve timed alone (buffered) at the last step's data.", "",
+             f"{backend.structure['n_constraints']} equality rows): medians over a 4 s closed loop "
+             f"(QP answers: {dict(sources)}); the linearisation, the active-set solver and HPIPM timed alone "
+             "(buffered) at the last step's data.", "",
              "| part | median [ms] | share of the step |", "|---|---|---|"]
     lines += [f"| {name} | {t * 1e3:.3f} | {t / step_time * 100:.0f} % |" for name, t in rows]
     return "\n".join(lines)
@@ -297,7 +323,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the scaling study")
     p.add_argument("--scaling-duration", type=float, default=4.0, help="closed-loop time per scaling run [s]")
     p.add_argument("--readme", default=None, help="write the results into this Markdown file")
+    p.add_argument("--idle-speed-fraction", type=float, default=None,
+                   help="the NMPC's (0.7 puts the lower rotor limit at the hover trim: input bounds active on most "
+                        "steps, the stress case)")
     args = p.parse_args(argv)
+    IDLE_SPEED_FRACTION[0] = args.idle_speed_fraction
     rows = []
     for name in [n for n in args.solvers.split(",") if n]:
         if name == "do-mpc":
@@ -394,12 +424,17 @@ Horizon scaling (the same closed loop at N = 10 / 20 / 40 / 80; step times of al
   CasADi Function called once through `Function.buffer()` (`controllers/mpc/step.py`): the measured state
   converted, the built-in reference and the disturbance-consistent targets as CasADi expressions of the same
   formulas the numeric code uses (`mrctrl/arrays.py`), the previous plan shifted, the N shooting intervals
-  linearised (mapped RK4 and its Jacobians), the sparse OCP QP in stage form solved by HPIPM (Riccati
-  interior point, `speed` mode from mu0 = 1e-3; a second `robust` attempt in the same call only when the
-  first answer fails the KKT certificate), the full step and its cost. HPIPM and BLASFEO are the libraries of
-  the CasADi wheel (BLASFEO's generic target, no AVX kernels), linked into the compiled step; CasADi's
-  generated HPIPM call is patched (`StructuredRTI.codegen_patch`: no boxes on free states, HPIPM's blocks kept
-  between QPs, stage blocks split off over their own columns).
+  linearised (mapped RK4 and its Jacobians), the sparse OCP QP solved first by the Riccati active-set solver
+  (`controllers/mpc/riccati.c`: the QP over the input bounds by Riccati recursions with inputs fixed at their
+  bounds, a primal-dual active-set method started from the warm start's active set; one recursion when no
+  bound is active), its answer checked by the KKT certificate; only when it is not certified HPIPM on the
+  stage-structured QP (Riccati interior point, `speed` mode from mu0 = 1e-3; a second `robust` attempt when
+  that answer fails the certificate), its answer polished by the active-set solver from the bounds it found;
+  the full step and its cost. HPIPM and BLASFEO are the libraries of the CasADi wheel (BLASFEO's generic
+  target, no AVX kernels), linked into the compiled step; CasADi's generated HPIPM call is patched
+  (`StructuredRTI.codegen_patch`: no boxes on free states, HPIPM's blocks kept between QPs, stage blocks split
+  off over their own columns). `fast:hpipm` is the same step with HPIPM alone (the step before the active-set
+  solver), `fast:hpipm+polish` HPIPM first, polished.
 * **rti-dense**: the same iterate from Python - linearisation compiled, the QP condensed by an O(N^2) numpy
   recursion into N n variables and solved by DAQP (dual active set) warm-started with the previous active set.
 * **ipopt**: CasADi `nlpsol` IPOPT, exact Hessian, primal warm start from the shifted plan (the reference).

@@ -143,6 +143,8 @@ _RESULT_FIELDS: tuple[tuple[str, str, str | None, str], ...] = (
     ("fallback", "int", None, "a <prefix>_fallback: where the command came from"),
     ("iterations", "int", None, "QPs solved (SQP iterations); 0 when the state was refused"),
     ("second_attempt", "int", None, "1 when the last QP needed HPIPM's robust second attempt"),
+    ("riccati", "int", None,
+     "1: the last QP was answered by the Riccati active-set solver; 2: HPIPM's answer, polished by it; 0: HPIPM's"),
 )
 
 
@@ -510,8 +512,9 @@ def _make(out_dir: Path, targets: list[str], cflags: str | None, jobs: int) -> s
 class CStepResult:
     """One step of the C controller (a :class:`~mrctrl.protocols.ControlOutput`): the command (n,)
     [rad^2/s^2], its :class:`MPCStatus` and :class:`FallbackSource`, the disturbance used (6,), the cost, QPs
-    solved, the certificate's residuals, whether HPIPM's second attempt ran, and the wall time of the ctypes
-    call [s]."""
+    solved, the certificate's residuals, whether HPIPM's second attempt ran, where the last QP's answer came from
+    (``riccati``: 1 the Riccati active-set solver of :mod:`controllers.mpc.riccati`, 2 HPIPM's polished by it, 0
+    HPIPM's), and the wall time of the ctypes call [s]."""
 
     omega_squared: np.ndarray
     status: MPCStatus
@@ -523,6 +526,7 @@ class CStepResult:
     primal_residual: float
     dual_residual: float
     second_attempt: bool
+    riccati: int
     solve_time: float
 
     @property
@@ -602,7 +606,7 @@ class CompiledMPC:
         return CStepResult(np.array(r.omega_squared[:n]), MPCStatus(STATUS_NAMES[r.status]),
                            FallbackSource(FALLBACK_NAMES[r.fallback]), np.array(r.disturbance[:6]), float(r.t),
                            float(r.cost), int(r.iterations), float(r.primal_residual), float(r.dual_residual),
-                           bool(r.second_attempt), time.perf_counter() - start)
+                           bool(r.second_attempt), int(r.riccati), time.perf_counter() - start)
 
     def step(self, t: float, state: Any, reference: Any = None) -> CStepResult:
         """``<prefix>_step``: observer update (when exported) and one RTI step at ``t`` [s] from the 13-state

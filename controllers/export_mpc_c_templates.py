@@ -239,7 +239,7 @@ static casadi_int s_obs_iw[${prefix}_observer_SZ_IW + 1];
 static casadi_real s_obs_w[${prefix}_observer_SZ_W + 1];
 static casadi_real in_sc[5], in_x[NQ], in_d[6], in_wind[3], in_uprev[NU], in_X[NXP], in_U[NUP];
 static casadi_real in_refs[NXP], in_acc[3 * (NN + 1)];
-static casadi_real out_X[NXP], out_U[NUP], out_info[5];
+static casadi_real out_X[NXP], out_U[NUP], out_info[6];
 
 static double clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }  /* NaN stays */
 
@@ -342,6 +342,7 @@ static ${prefix}_status solve(double t, const double *state, const double *refer
     r->dual_residual = NAN;
     r->iterations = 0;
     r->second_attempt = 0;
+    r->riccati = 0;
     for (i = 0; i < 6; ++i) r->disturbance[i] = d[i];
     if (state == NULL || !isfinite(t) || !all_finite(state, NQ)) return fail(r, t, ${PREFIX}_INVALID_STATE);
     qn = sqrt(state[3] * state[3] + state[4] * state[4] + state[5] * state[5] + state[6] * state[6]);
@@ -381,7 +382,7 @@ static ${prefix}_status solve(double t, const double *state, const double *refer
         mem = ${prefix}_rti_checkout();
         flag = mem < 0 ? 1 : ${prefix}_rti(s_arg, s_res, s_iw, s_w, mem);
         if (mem >= 0) ${prefix}_rti_release(mem);
-        if (flag) for (i = 0; i < 5; ++i) out_info[i] = i == 3 || i == 4 ? 0.0 : NAN;
+        if (flag) for (i = 0; i < 6; ++i) out_info[i] = i >= 3 ? 0.0 : NAN;
         status = status_of(out_info);
         r->iterations = it + 1;
         if (status != ${PREFIX}_SUCCESS || it + 1 == ITERATION_LIMIT) break;
@@ -399,6 +400,7 @@ static ${prefix}_status solve(double t, const double *state, const double *refer
     r->primal_residual = out_info[0];
     r->dual_residual = out_info[1];
     r->second_attempt = out_info[4] > 0.5;
+    r->riccati = (int) (out_info[5] + 0.5);
     if (s_arena_exhausted) return fail(r, t, ${PREFIX}_SOLVER_FAILED);
     if (status != ${PREFIX}_SUCCESS) return fail(r, t, status);
     if (!all_finite(out_X, NXP) || !all_finite(out_U, NUP)) return fail(r, t, ${PREFIX}_SOLVER_FAILED);
@@ -616,7 +618,7 @@ static int cmp(const void *a, const void *b) {
 
 int main(int argc, char **argv) {
     static char line[LINE];
-    int repeats = argc > 1 ? atoi(argv[1]) : 20, k, counts[9] = {0};
+    int repeats = argc > 1 ? atoi(argv[1]) : 20, k, counts[9] = {0}, riccati = 0;
     long n = 0, cap = 256, i;
     double *rows = malloc((size_t) cap * ROW * sizeof(double)), *times, *means, checksum = 0.0, total = 0.0;
     ${prefix}_result r;
@@ -646,6 +648,7 @@ int main(int argc, char **argv) {
             sum += times[k * n + i];
             checksum += r.omega_squared[0];
             if (k == 0 && r.status >= 0 && r.status < 9) counts[r.status]++;
+            if (k == 0) riccati += r.riccati == 1;
         }
         means[k] = sum / (double) n;
         total += sum;
@@ -658,8 +661,8 @@ int main(int argc, char **argv) {
     for (k = 0; k < repeats; ++k) printf("%s%.3f", k ? ", " : "", means[k]);
     printf("], \\"status_counts\\": {");
     for (k = 0; k < 9; ++k) printf("%s\\"%s\\": %d", k ? ", " : "", ${prefix}_status_name(k), counts[k]);
-    printf("}, \\"workspace_peak\\": %lu, \\"checksum\\": %.17g}\\n", (unsigned long) ${prefix}_workspace_peak(),
-           checksum);
+    printf("}, \\"riccati_steps\\": %d, \\"workspace_peak\\": %lu, \\"checksum\\": %.17g}\\n", riccati,
+           (unsigned long) ${prefix}_workspace_peak(), checksum);
     free(times);
     free(means);
     free(rows);

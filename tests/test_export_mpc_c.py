@@ -218,28 +218,39 @@ WORKSPACE_DRIVER = r"""
 #include <stdio.h>
 #include "PREFIX.h"
 int main(void) {
-    double x[13] = {0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+    double x[13] = {STATE};
     PREFIX_result r;
     PREFIX_step(0.0, x, 0, &r);
-    printf("%s %s %lu %lu\n", PREFIX_status_name(r.status), PREFIX_fallback_name(r.fallback),
-           (unsigned long) PREFIX_workspace_bytes(), (unsigned long) PREFIX_workspace_peak());
+    printf("%s %s %lu %lu %d\n", PREFIX_status_name(r.status), PREFIX_fallback_name(r.fallback),
+           (unsigned long) PREFIX_workspace_bytes(), (unsigned long) PREFIX_workspace_peak(), r.riccati);
     return 0;
 }
 """
 
 
-def test_too_small_a_workspace_is_a_solver_failure_not_a_crash(built, tmp_path):
-    export = built["radial20"]
+@pytest.mark.parametrize("name, state, expected", [
+    # with a rate limit (no active-set solver, only the QP without inequalities) 3 m off and climbing at 4 m/s:
+    # that answer is outside the rotor limits, so HPIPM must run, and cannot
+    ("rate_limit", "3, -3, -3, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0", ("solver_failed", "hover", 4096, 0)),
+    # the Riccati active-set solver's answers need no HPIPM workspace: at the hover point, and 1 m off (rotor
+    # limits active in the plan)
+    ("radial20", "0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0", ("success", "none", 4096, 1)),
+    ("radial20", "1, -1, -1, 1, 0, 0, 0, 0, 0, 1.3, 0, 0, 0", ("success", "none", 4096, 1)),
+    # 3 m off the active-set solver gives up (10 changes of its active set), and HPIPM cannot run
+    ("radial20", "3, -3, -3, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0", ("solver_failed", "hover", 4096, 0)),
+])
+def test_too_small_a_workspace_is_a_solver_failure_not_a_crash(built, tmp_path, name, state, expected):
+    export = built[name]
     p, d = export.prefix, export.out_dir
-    (tmp_path / "drive.c").write_text(WORKSPACE_DRIVER.replace("PREFIX", p))
+    (tmp_path / "drive.c").write_text(WORKSPACE_DRIVER.replace("PREFIX", p).replace("STATE", state))
     exe = tmp_path / "drive"
     subprocess.run([compiler(), "-std=c99", "-O0", f"-I{d}", f"-D{p.upper()}_HPIPM_WORKSPACE_BYTES=4096",
                     str(tmp_path / "drive.c"), str(d / f"{p}.c"), str(d / f"{p}_generated.o"), f"-L{d / 'hpipm/lib'}",
                     "-lhpipm", f"-Wl,-rpath-link,{d / 'hpipm/lib'}", f"-Wl,-rpath,{d / 'hpipm/lib'}", "-lm", "-o",
                     str(exe)], check=True, capture_output=True)
-    status, fallback, size, peak = subprocess.run([str(exe)], capture_output=True, text=True, check=True,
-                                                  timeout=60).stdout.split()
-    assert (status, fallback, int(size)) == ("solver_failed", "hover", 4096) and int(peak) <= 4096
+    status, fallback, size, peak, riccati = subprocess.run([str(exe)], capture_output=True, text=True, check=True,
+                                                           timeout=60).stdout.split()
+    assert (status, fallback, int(size), int(riccati)) == expected and int(peak) <= 4096
 
 
 # ---------------------------------------------------------------------------------------------- no heap
@@ -317,17 +328,17 @@ def test_library_objects_refer_to_no_allocator(built):
 
 
 def test_no_allocation_inside_the_call_through_hpipm_and_blasfeo(built, loops, tmp_path):
-    """Every step of the tangential closed loop (sampled references, HPIPM's robust second attempt on some
-    steps) replayed in a program that counts allocations: none."""
+    """Every step of the tangential closed loop (sampled references; the Riccati active-set solver answers
+    them) and, first, two far-off states on which the active-set solver gives up, HPIPM's first attempt fails and
+    its robust second attempt runs (then the polish), replayed in a program that counts allocations: none."""
     if not sys.platform.startswith("linux"):
         pytest.skip("the allocation counter relies on glibc")
     export = built["tangential20_level"]
     rows = loops["tangential20_level"]["rows"]
-    retries = sum(r["c"].second_attempt for r in rows)
-    assert retries >= 1, "the loop no longer exercises HPIPM's second attempt: pick inputs that do"
+    far = [np.array([d, -d, -d, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0], dtype=float) for d in (3.0, 5.0)]
+    lines = [[0.0, *x, *rows[0]["ref"].ravel()] for x in far] + [[r["t"], *r["x"], *r["ref"].ravel()] for r in rows]
     inputs = tmp_path / "inputs.txt"
-    inputs.write_text("".join(" ".join(repr(float(v)) for v in [r["t"], *r["x"], *r["ref"].ravel()]) + "\n"
-                              for r in rows))
+    inputs.write_text("".join(" ".join(repr(float(v)) for v in line) + "\n" for line in lines))
     p, d = export.prefix, export.out_dir
     src = tmp_path / "probe.c"
     src.write_text(HEAP_PROBE.replace("MACRO", p.upper()).replace("PREFIX", p))
@@ -339,8 +350,8 @@ def test_no_allocation_inside_the_call_through_hpipm_and_blasfeo(built, loops, t
     control, steps, calls, c_retries = map(int, subprocess.run([str(exe), str(inputs)], capture_output=True,
                                                                text=True, check=True, timeout=120).stdout.split())
     assert control >= 1, "the counter does not see the shared libraries' allocations"
-    assert steps == len(rows) and calls == 0
-    assert c_retries == retries  # the robust attempt (a second HPIPM set-up per step) is covered when it runs
+    assert steps == len(lines) and calls == 0
+    assert c_retries >= 1  # the robust attempt (a second HPIPM set-up per step) is covered
 
 
 # ---------------------------------------------------------------------------------------------- folder
@@ -429,7 +440,11 @@ def test_cli_program_and_bench_program(built):
                                            text=True, timeout=120, check=True).stdout)
     assert report["steps"] == export.check_steps and len(report["us_per_call_repeat_means"]) == 2
     assert report["us_per_call_median"] > 0 and report["status_counts"]["success"] == export.check_steps - 1
-    assert report["status_counts"]["invalid_state"] == 1 and report["workspace_peak"] > 0
+    assert report["status_counts"]["invalid_state"] == 1
+    # the check run is tracking: the Riccati recursion answers its QPs, HPIPM (and its workspace) only where a
+    # bound is active
+    assert 0 < report["riccati_steps"] <= export.check_steps - 1
+    assert report["workspace_peak"] > 0 or report["riccati_steps"] == export.check_steps - 1
 
 
 def test_command_line_export_build_and_check(tmp_path, capsys, monkeypatch):

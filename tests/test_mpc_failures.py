@@ -56,12 +56,17 @@ def test_terminal_weight_is_the_dare_only_when_it_stabilises():
     assert ocp.terminal_source == "scaled"
     np.testing.assert_array_equal(ocp.P, np.diag(ocp.Q) * ocp.config.weights.terminal_scale)
     assert "not stabilisable" in ocp.terminal_note and damaged.notes == (ocp.terminal_note,)
-    # what the DARE returns there: a huge weight whose closed loop keeps a unit-circle mode
+    # what the DARE does there: a huge weight whose closed loop keeps a unit-circle mode, or (scipy 1.17) it
+    # refuses the pair as too ill-conditioned to reorder
     xh = ocp.hover_state()
     _, A, B = (np.array(v) for v in ocp.stage_linearization(xh, ocp.u_hover_n, np.zeros(3), np.zeros(6)))
     B[:, ~ocp.working_rotors] = 0.0
-    P = scipy.linalg.solve_discrete_are(A, B, np.diag(ocp.Q), np.diag(ocp.R))
-    assert np.max(P) > 1e8
+    try:
+        P = scipy.linalg.solve_discrete_are(A, B, np.diag(ocp.Q), np.diag(ocp.R))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        assert "ill-conditioned" in str(exc) or "singular" in str(exc).lower(), exc
+    else:
+        assert np.max(P) > 1e8
     for name, af in [*AIRFRAMES.items(), ("flat-failed-3", airframes.default().with_failed_rotors([2]))]:
         ocp = NMPC(af, solver="rti-dense", observer=None).ocp
         assert ocp.terminal_source == "dare" and ocp.terminal_note == "", name

@@ -203,7 +203,7 @@ def test_symbolic_targets_equal_the_numeric_ones(name):
 def test_casadi_generated_hpipm_call_is_patched_and_repeatable():
     mpc = NMPC(AIRFRAMES["flat"], reference=FigureEight(), compile=False)
     backend: StructuredRTI = mpc._backend
-    f = backend.build_function(FigureEight())
+    f = backend.build_function(FigureEight(), lq="none")
     gen = ca.CodeGenerator("probe.c", {"with_header": False})
     gen.add(f)
     source = gen.dump()
@@ -226,7 +226,7 @@ def test_hpipm_per_stage_patches_keep_the_answers():
     machine, every state boxed), call after call; with a tilt bound the states keep their boxes."""
     mpc = NMPC(AIRFRAMES["flat"], reference=FigureEight(), compile=False)
     backend: StructuredRTI = mpc._backend
-    f = backend.build_function(FigureEight())
+    f = backend.build_function(FigureEight(), lq="none")
     gen = ca.CodeGenerator("probe.c", {"with_header": False})
     gen.add(f)
     patched = backend.codegen_patch(gen.dump())
@@ -236,7 +236,7 @@ def test_hpipm_per_stage_patches_keep_the_answers():
     assert "p.nbx = zeros;" in export and "mrctrl_hpipm_blocks" not in export and export.count("malloc(") == 5
     tilted = NMPC(AIRFRAMES["flat"], reference=FigureEight(), compile=False, max_tilt_deg=30)._backend
     gen_t = ca.CodeGenerator("probe_t.c", {"with_header": False})
-    gen_t.add(tilted.build_function(FigureEight()))
+    gen_t.add(tilted.build_function(FigureEight(), lq="none"))
     assert "p.nbx = nx;" in tilted.codegen_patch(gen_t.dump()) and "p.nbx = zeros;" not in tilted.codegen_patch(
         gen_t.dump())
     g = compile_function(f, hpipm_flags(), backend.codegen_patch)
@@ -265,7 +265,7 @@ def test_speed_patches_that_do_not_fit_the_generated_code_are_skipped_with_a_war
 
     backend: StructuredRTI = NMPC(AIRFRAMES["flat"], reference=FigureEight(), compile=False)._backend
     gen = ca.CodeGenerator("probe_other.c", {"with_header": False})
-    gen.add(backend.build_function(FigureEight()))
+    gen.add(backend.build_function(FigureEight(), lq="none"))
     code = gen.dump().replace("p.nbx = nx;", "p.nbx = (nx);", 1)  # a layout the patch does not know
     with pytest.warns(CodegenWarning, match="without it"):
         patched = backend.codegen_patch(code)

@@ -128,8 +128,9 @@ def paper_section(out_dir: Path, progress: bool = True, airframe: Airframe | Non
     lines = [
         "Closed loop: the 13-state quaternion plant integrated by RK4 at 1 kHz with the wind acting through the "
         "body drag on the air-relative velocity; NMPC (N = 20, dt = 0.05 s, 50 Hz, real-time iteration: one "
-        "Gauss-Newton QP per step, the whole step one compiled call, the QP solved by HPIPM on the OCP "
-        "structure) against two baselines at 100 Hz followed by "
+        "Gauss-Newton QP per step, the whole step one compiled call, the QP solved on the OCP structure by "
+        "Riccati recursions, an active-set method over the rotor limits, with HPIPM when that answer is not "
+        "certified) against two baselines at 100 Hz followed by "
         "the QP allocator: an LQR at hover (`control.lqr`) and a geometric SE(3) controller (Lee et al. 2010; "
         "thrust vectoring on the flat airframe, full pose on the tilted one); all with the momentum disturbance "
         "observer. Same references, "

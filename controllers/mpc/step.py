@@ -1,5 +1,6 @@
-"""The ``"fast"`` backend: the whole real-time iteration as one compiled CasADi Function, solved on the OCP
-structure by HPIPM (a Riccati-recursion interior-point method), so that the cost grows linearly with N.
+"""The ``"fast"`` backend: the whole real-time iteration as one compiled CasADi Function, its QP solved on the
+OCP structure by Riccati recursions (an active-set method over the rotor limits; HPIPM, a Riccati
+interior-point method, when that answer is not certified), so that the cost grows linearly with N.
 
 One call per control step (``Function.buffer()``, the Function kept alive next to its buffer) does:
 
@@ -24,27 +25,38 @@ One call per control step (``Function.buffer()``, the Function kept alive next t
    structure-preserving form) with ``|du_k - du_{k-1} + U_k - U_{k-1}| <= rate dt`` as stage constraints;
    failed rotors are not variables (their input stays at zero). Every vector is one gather from a few
    pooled MX matrices, so the generated C has loops whose size does not depend on N;
-7. **QP solve** with CasADi's ``hpipm`` conic (OCP structure N, nx, nu, ng) in its "speed" mode from
-   mu0 = 1e-3 (:data:`HPIPM_FIRST`, 2 iterations in tracking), a **KKT certificate** of the answer (primal
-   residual; stationarity and complementarity with HPIPM's multipliers) and, only when the certificate fails,
-   a second solve in "robust" mode (:data:`HPIPM_RETRY`; a CasADi switch, so the branch not taken costs
-   nothing); the status comes from the certificate (:mod:`controllers.mpc.results`), since HPIPM's return
-   code is not an output of a compiled Function;
+7. **QP solve**, first by the **Riccati active-set solver** of :mod:`controllers.mpc.riccati` (``riccati.c``
+   compiled into the step): the QP over the stages' input bounds by Riccati recursions with a set of inputs
+   fixed at their bounds, a primal-dual active-set method started from the warm start's active set (the
+   inputs of the previous plan at a bound); in tracking no bound is active and it is one recursion, O(N). Its
+   answer, with the multipliers of the shooting constraints and of the fixed bounds, passes the same **KKT
+   certificate** as HPIPM's (primal residual; stationarity and complementarity) or is not used. With a tilt
+   bound or a rate limit between stages it tries the QP without inequalities only. When that answer is not
+   certified: CasADi's ``hpipm`` conic (OCP structure N, nx, nu, ng) in its "speed" mode from mu0 = 1e-3
+   (:data:`HPIPM_FIRST`), its certificate and, only when that fails, a second solve in "robust" mode
+   (:data:`HPIPM_RETRY`; CasADi switches, so a branch not taken costs nothing), then HPIPM's answer
+   **polished** by the active-set solver from the bounds it found (an interior point ends near, not at, a
+   weakly active bound: up to 5e-4 of omega_max^2 off on the active-bounds stress case), kept when certified;
+   the status comes from the certificate (:mod:`controllers.mpc.results`), since HPIPM's return code is not an
+   output of a compiled Function;
 8. the full step: the new plan ``X + dX``, ``U + dU`` and its cost.
 
 The QP is the dense RTI's (:mod:`controllers.mpc.rti`, solver ``"rti-dense"``) without condensing, and both
 QPs are strictly convex: the iterate is the same up to the solvers' tolerances (the tests hold the applied
-inputs to 1e-8 of omega_max^2 over closed-loop runs, typically 1e-12).
+inputs to 1e-8 of omega_max^2 over closed-loop runs, typically 1e-12, also with rotor limits active on most
+steps).
 
-Compiled once per (airframe, configuration, reference) into one shared library with HPIPM and BLASFEO (the
-CasADi wheel's) linked in, cached by :mod:`mrctrl.codegen`; :func:`patch_hpipm_codegen` works around two
+Compiled once per (airframe, configuration, reference) into one shared library with ``riccati.c`` and HPIPM and
+BLASFEO (the CasADi wheel's) linked in, cached by :mod:`mrctrl.codegen`; :func:`controllers.mpc.riccati.patch_lq`
+puts the C active-set solver in place of its CasADi placeholder; :func:`patch_hpipm_codegen` works around two
 defects of CasADi 3.8's generated HPIPM call, and three more patches of that call make its cost per stage
 smaller (:meth:`StructuredRTI.codegen_patch`): no boxes on free states (:func:`patch_hpipm_free_states`),
 HPIPM's blocks kept between QPs (:func:`patch_hpipm_persistent`) and the stage blocks projected over their own
 columns (:func:`patch_hpipm_projections`); the answers are the same to rounding (bit for bit for the last
 two). The reference's parameters are constants of the Function: changing the NMPC's reference builds (or loads
 from the cache) another one. Without a C compiler the same
-Function runs in CasADi's virtual machine with the hpipm plugin (slower, same results).
+Function runs in CasADi's virtual machine, the active-set solver in CasADi and the hpipm plugin (slower, the same
+results).
 """
 
 from __future__ import annotations
@@ -67,6 +79,7 @@ from mrctrl.references import has_symbolic_form, symbolic_reference_states
 from ..targets import TargetGenerator
 from .ocp import TrackingOCP
 from .results import MPCStatus
+from .riccati import lq_function, lq_source, patch_lq
 
 HPIPM_TOLERANCE: tuple[float, float] = (1e-10, 1e-11)
 """HPIPM's stopping tolerance on the stationarity, equality, inequality and complementarity residuals: without
@@ -82,7 +95,20 @@ HPIPM_RETRY: tuple[str, float, int] = ("robust", 100.0, 50)
 switch) only when the first answer is not certified: the "speed" mode can stop at its minimum step length,
 or take long, when many constraints are active (a tilt bound, a rate limit, saturated rotors); "robust"
 converges there."""
+QP_PATHS: tuple[str, ...] = ("active-set", "hpipm+polish", "hpipm")
+"""How the step solves its QP (:class:`StructuredRTI`'s ``qp_path``): ``"active-set"`` (the default) the Riccati
+active-set solver first, HPIPM (then polished by that solver) only when its answer is not certified;
+``"hpipm+polish"`` HPIPM first, polished; ``"hpipm"`` HPIPM alone (the step before the active-set solver). The
+last two are for comparisons (bench/bench_mpc.py) and tests."""
 _HPIPM_INF = 1e4  # bound magnitude standing for "unbounded" inside HPIPM (steps are O(1) in these units)
+ACTIVE_SET_ITERATIONS = 10
+"""Active-set changes the Riccati active-set solver may make (:mod:`controllers.mpc.riccati`) before the step
+hands the QP to HPIPM: from the warm start's active set it takes 0 in tracking and 1-3 where rotor limits
+become active or inactive."""
+POLISH_MARGIN = 1e-6
+"""An input within this of a bound (steps of u / u_max) in HPIPM's answer starts the polish with that bound fixed:
+an interior-point answer ends near, not at, a weakly active bound (up to 5e-6 of omega_max^2 off on the
+active-bounds stress case); the active-set solver corrects a wrong guess, the certificate checks the result."""
 CERTIFICATE_TOLERANCE: tuple[float, float] = (1e-9, 3e-11)
 """Largest KKT residual of an accepted QP solution, without / with coupling constraints (as
 :data:`HPIPM_TOLERANCE`): primal (constraints and bounds) and dual (stationarity, complementarity), in the
@@ -323,8 +349,11 @@ class StructuredRTI:
     name = "fast"
     whole_step = True  # NMPC calls step(); the generic solve(SolveInputs) path is not used
 
-    def __init__(self, ocp: TrackingOCP, target: TargetGenerator, reference: Any) -> None:
+    def __init__(self, ocp: TrackingOCP, target: TargetGenerator, reference: Any, qp_path: str = "active-set") -> None:
         cfg = ocp.config
+        if qp_path not in QP_PATHS:
+            raise ValueError(f"qp_path must be one of {', '.join(QP_PATHS)}, got {qp_path!r}")
+        self.qp_path = qp_path
         self.ocp = ocp
         self.target = target
         self.N, self.nx, self.nu = ocp.N, ocp.nx, ocp.nu
@@ -335,6 +364,9 @@ class StructuredRTI:
         self.hpipm_tolerance = HPIPM_TOLERANCE[coupled]
         self.certificate_tolerance = CERTIFICATE_TOLERANCE[coupled]
         self.state_bounds = ocp.bounds.max_tilt is not None  # the only bound on states (k >= 1): the tilt
+        # the active-set solver handles the stages' input bounds; with a tilt bound or a rate limit between
+        # stages it only tries the QP without inequalities
+        self.active_set_iterations = 0 if coupled else ACTIVE_SET_ITERATIONS
         self._functions: dict[Any, tuple[ca.Function, Any, Any]] = {}
         N, nx, nu = self.N, self.nx, self.nu
         # the buffers read and write these arrays in place: never rebind them
@@ -349,7 +381,7 @@ class StructuredRTI:
         self.acc_in = np.zeros((N + 1) * 3)
         self.X_out = np.zeros((N + 1) * nx)
         self.U_out = np.zeros(N * nu)
-        self.info_out = np.zeros(5)  # primal residual, dual residual, cost, finite, second attempt
+        self.info_out = np.zeros(6)  # primal residual, dual residual, cost, finite, second attempt, LQ answer
         self._keep_alive: list[Any] = []
         self.set_reference(reference)
 
@@ -360,12 +392,15 @@ class StructuredRTI:
         symbolic = has_symbolic_form(reference)
         key: Any = reference if symbolic else None
         if key not in self._functions:
-            f = self.build_function(reference if symbolic else None)
-            compiled = f
-            if self.ocp.config.compile:
+            ref = reference if symbolic else None
+            lq = "none" if self.qp_path == "hpipm" else "casadi"
+            if self.ocp.config.compile:  # the LQ placeholder, replaced by riccati.c in the generated code
+                f = self.build_function(ref, lq="none" if lq == "none" else "placeholder")
                 compiled = compile_function(f, hpipm_flags(), self.codegen_patch)  # one library, HPIPM linked
                 if compiled is f:  # not compiled: at least the model linearisation is (the rest in the VM)
-                    compiled = self.build_function(reference if symbolic else None, compile_model=True)
+                    compiled = self.build_function(ref, compile_model=True, lq=lq)
+            else:
+                compiled = self.build_function(ref, lq=lq)
             buf, trigger = compiled.buffer()
             ins = [self.scalars_in, self.x0_in, self.dist_in, self.wind_in, self.u_prev_in, self.plan_X_in,
                    self.plan_U_in]
@@ -385,7 +420,12 @@ class StructuredRTI:
         bound) and, with ``persistent`` (the Python fast path; the C export has its own static workspace),
         :func:`patch_hpipm_persistent`."""
         source = patch_hpipm_codegen(source)  # required: CasADi 3.8's generated call is wrong without it
-        optional = [patch_hpipm_projections] + ([] if self.state_bounds else [patch_hpipm_free_states])
+
+        def patch_riccati(code: str) -> str:
+            return patch_lq(code, lq_source(self.N, self.ocp.Q, self.ocp.R[self.working], self.ocp.P,
+                                            self.active_set_iterations, thread_local=persistent))
+
+        optional = [patch_riccati, patch_hpipm_projections] + ([] if self.state_bounds else [patch_hpipm_free_states])
         for patch in optional + ([patch_hpipm_persistent] if persistent else []):
             try:  # speed only: code of another CasADi version is compiled as it is, with a warning
                 source = patch(source)
@@ -394,15 +434,20 @@ class StructuredRTI:
                               CodegenWarning, stacklevel=2)
         return source
 
-    def build_function(self, reference: Any, compile_model: bool = False) -> ca.Function:
+    def build_function(self, reference: Any, compile_model: bool = False, lq: str = "casadi") -> ca.Function:
         """The step as one CasADi (MX) Function, not compiled: inputs ``scalars`` [t, has_previous,
         has_plan, plan_t0, quaternion], ``x_measured`` (13: the quaternion state when ``quaternion`` is 1, else
         the 12 Euler states and a 0), ``disturbance`` (6), ``wind`` (3), ``u_previous``
         (n, normalised), ``plan_X`` (12 (N+1), node by node), ``plan_U`` (n N) [, ``refs`` (12 (N+1)),
         ``acc`` (3 (N+1)) when ``reference`` is None: the samples of a reference without a symbolic form];
         outputs ``X`` (12 (N+1)), ``U`` (n N) (the new plan) and ``info`` = [primal residual, dual residual,
-        cost, all finite, second attempt]. Written with MX matrix operations (loops in C, code size
-        independent of N) around the mapped SX linearisation; ``compile_model`` compiles that map on its own."""
+        cost, all finite, second attempt, LQ answer]. Written with MX matrix operations (loops in C, code size
+        independent of N) around the mapped SX linearisation; ``compile_model`` compiles that map on its own.
+        ``lq``: the QP without its inequalities first, by the Riccati recursion in CasADi (``"casadi"``) or as the
+        placeholder that :meth:`codegen_patch` replaces by ``riccati.c`` (``"placeholder"``; unpatched, HPIPM
+        answers every QP), or not at all (``"none"``: HPIPM for every QP, as before the recursion)."""
+        if lq not in ("casadi", "placeholder", "none"):
+            raise ValueError(f"lq must be 'casadi', 'placeholder' or 'none', got {lq!r}")
         ocp, cfg = self.ocp, self.ocp.config
         N, nx, nu = self.N, self.nx, self.nu
         w = [int(i) for i in self.working]
@@ -472,9 +517,12 @@ class StructuredRTI:
             return offsets[name] + j * rows + i
 
         E = Xw - targets
-        add("QE", ca.mtimes(E, ca.diag(ca.DM(ocp.Q))))  # (N+1, 12)
-        add("PE", ca.mtimes(ca.DM(ocp.P), E[N, :].T))  # (12, 1)
-        add("RU", ca.mtimes(Uw - u_ref, ca.diag(ca.DM(ocp.R))))  # (N, n)
+        QE = ca.mtimes(E, ca.diag(ca.DM(ocp.Q)))  # (N+1, 12)
+        PE = ca.mtimes(ca.DM(ocp.P), E[N, :].T)  # (12, 1)
+        RU = ca.mtimes(Uw - u_ref, ca.diag(ca.DM(ocp.R)))  # (N, n)
+        add("QE", QE)
+        add("PE", PE)
+        add("RU", RU)
         lo_u = ca.repmat(ca.DM(b.u_lower).T, N, 1) - Uw
         hi_u = ca.repmat(ca.DM(b.u_upper).T, N, 1) - Uw
         if cfg.rate_limit is not None:  # the first input against the previously applied command
@@ -540,7 +588,9 @@ class StructuredRTI:
                 h_vals.append(float(ocp.R[r_]))
             col += nw
         nv = col
+        dyn_rows: list[int] = []  # first row of each stage's shooting constraints
         for k in range(N):  # gap rows of stage k: A_k x_k + B_k u_k - x_{k+1} = -gap_k, then its constraints
+            dyn_rows.append(row)
             nxt = nxs[k + 1]
             for i in range(nx):
                 if x_of[k] is not None:
@@ -575,6 +625,7 @@ class StructuredRTI:
                 uba_idx.append(at("HR", k - 1, w[i], N - 1))
             row += ngs[k]
         na = row
+        dyn_rows.append(na)
         pooled = ca.vertcat(*pool)
         order = np.lexsort((np.array(a_rows), np.array(a_cols)))  # column-major nonzero order
         spA = ca.Sparsity.triplet(na, nv, a_rows, a_cols)
@@ -589,24 +640,92 @@ class StructuredRTI:
         # ---------------------------------------------------------------- 6. QP solve and certificate
         a_in = [ca.MX.sym("g", nv), ca.MX.sym("a_nz", int(a_nz.numel())), ca.MX.sym("lba", na), ca.MX.sym("uba", na),
                 ca.MX.sym("lbx", nv), ca.MX.sym("ubx", nv)]
+        data = [g, a_nz, lba, uba, lbx, ubx]
         inequality = ca.DM([float(lo != hi) for lo, hi in zip(lba_idx, uba_idx, strict=True)])
-        solvers = [self._certified_qp(name, mode, mu0, limit, self.hpipm_tolerance, H, spA, a_in, inequality,
+        certificate = self._certificate(H, spA, a_in, inequality)
+        solvers = [self._certified_qp(name, mode, mu0, limit, self.hpipm_tolerance, H, spA, a_in, certificate,
                                       self.structure)
                    for name, (mode, mu0, limit) in (("mpc_step_qp", HPIPM_FIRST), ("mpc_step_qp_retry", HPIPM_RETRY))]
-        z1, primal1, dual1 = solvers[0](g, a_nz, lba, uba, lbx, ubx)
         cert = self.certificate_tolerance
-        accepted = ca.logic_and(ca.logic_and(primal1 <= cert, dual1 <= cert),
-                                ca.fabs(ca.sum1(z1)) < ca.inf)
+
+        def certified(z_: ca.MX, primal_: ca.MX, dual_: ca.MX) -> ca.MX:
+            return ca.logic_and(ca.logic_and(primal_ <= cert, dual_ <= cert), ca.fabs(ca.sum1(z_)) < ca.inf)
+
+        # the active-set solver over the input bounds (controllers.mpc.riccati): its answer in the QP's layout
+        # (z, lam_a, lam_x) and its certificate; the stages' input bounds only (a tilt bound or a rate limit
+        # between stages: the QP without inequalities, one solve, no active set)
+        iterations = self.active_set_iterations if lq != "none" else 0
+        lo_w, hi_w = lo_u[:, w].T, hi_u[:, w].T  # (nw, N)
+        lq_args = [Aj, Bj[:, [k * nu + r_ for k in range(N) for r_ in w]], Xn - Xw[1:, :].T,
+                   ca.horzcat(QE[1:N, :].T, PE), RU[:, w].T, lo_w, hi_w]
+        lq_fn = lq_function(N, ocp.Q, ocp.R[w], ocp.P, iterations, placeholder=lq == "placeholder")
+        z_of = np.full(nv, -1)
+        for k in range(N):
+            z_of[u_of[k]:u_of[k] + nw] = nx * N + k * nw + np.arange(nw)
+            x_k = x_of[k + 1]
+            assert x_k is not None
+            z_of[x_k:x_k + nx] = k * nx + np.arange(nx)
+            if nxs[k + 1] > nx:  # the carried du_k
+                z_of[x_k + nx:x_k + nxs[k + 1]] = nx * N + k * nw + np.arange(nw)
+        assert (z_of >= 0).all()
+        lam_of = np.full(na, nx * N)  # rows of carried states and rate limits: 0
+        for k in range(N):
+            lam_of[dyn_rows[k]:dyn_rows[k] + nx] = k * nx + np.arange(nx)
+        lamx_of = np.full(nv, nw * N)  # the bounds of states: 0
+        for k in range(N):
+            lamx_of[u_of[k]:u_of[k] + nw] = k * nw + np.arange(nw)
+
+        lq_in = [ca.MX.sym(f"lq_{i}", a.sparsity()) for i, a in enumerate(lq_args)]  # inside the HPIPM branch
+
+        def active_set(seed: ca.MX, data_: list[ca.MX], args_: list[ca.MX]) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX]:
+            dX_, dU_, lam_, lam_u_, info_ = lq_fn(*args_, seed)
+            z_ = ca.vertcat(ca.vec(dX_), ca.vec(dU_))[[int(i) for i in z_of]]
+            lam_a_ = ca.vertcat(ca.vec(lam_), 0)[[int(i) for i in lam_of]]
+            lam_x_ = ca.vertcat(ca.vec(lam_u_), 0)[[int(i) for i in lamx_of]]
+            primal_, dual_ = certificate(z_, lam_a_, lam_x_, *data_)
+            return z_, primal_, dual_, ca.logic_and(info_[0] > 0.5, certified(z_, primal_, dual_))
+
         passed = [ca.MX.sym("z", nv), ca.MX.sym("primal"), ca.MX.sym("dual")]
+        z1, primal1, dual1 = solvers[0](*a_in)
         keep = ca.Function("mpc_step_qp_keep", passed + a_in, passed)
         retry = ca.Function("mpc_step_qp_again", passed + a_in, solvers[1](*a_in))
         # only evaluated when the fast solve is not certified (a Switch: one branch runs)
         select = ca.Function.if_else("mpc_step_qp_select", keep, retry)
-        z, primal, dual = select(accepted, z1, primal1, dual1, g, a_nz, lba, uba, lbx, ubx)
-        # the pieces, for benchmarks that time them one by one (bench/bench_mpc.py)
+        z2, primal2, dual2 = select(certified(z1, primal1, dual1), z1, primal1, dual1, *a_in)
+        second = 1 - certified(z1, primal1, dual1)
+        hpipm_out = [z2, primal2, dual2, second, 0]
+        if iterations:  # HPIPM's answer polished: the active set it found (bounds within 1e-6), exactly
+            seed_h = ca.reshape(((z2 >= a_in[5] - POLISH_MARGIN) - (z2 <= a_in[4] + POLISH_MARGIN))[
+                [u_of[k] + i for k in range(N) for i in range(nw)]], nw, N)
+            z3, primal3, dual3, ok3 = active_set(seed_h, a_in, lq_in)
+            hpipm_out = [ca.if_else(ok3, z3, z2), ca.if_else(ok3, primal3, primal2), ca.if_else(ok3, dual3, dual2),
+                         second, 2 * ok3]
+        hpipm = ca.Function("mpc_step_qp_hpipm", passed + a_in + lq_in, hpipm_out)
         self.pieces = {"inputs": ins, "linearisation": lin, "linearisation_args": [Xw[0:N, :].T, Uw.T, wind, dist],
-                       "qp": solvers[0], "qp_args": [g, a_nz, lba, uba, lbx, ubx]}
+                       "qp": solvers[0], "qp_args": data, "lq_args": lq_args, "lq": lq_fn}
+        if lq == "none" or self.qp_path == "hpipm+polish":
+            z, primal, dual, second_, source = hpipm(*([ca.MX.zeros(nv), 0, 0] + data + lq_args))
+            return self._finish(ins, names, Xw, Uw, targets, u_ref, z, primal, dual, second_, source, x_of, u_of, w)
 
+        # the first attempt: the active-set solver from the warm start's active set (the inputs of the previous
+        # plan at a bound); its answer is the QP's minimiser when certified, HPIPM runs only when it is not
+        seed_w = (hi_w <= 0) - (lo_w >= 0) if iterations else ca.MX.zeros(nw, N)
+        z_lq, primal_lq, dual_lq, use_lq = active_set(seed_w, data, lq_args)
+        self.pieces["lq_certificate"] = [primal_lq, dual_lq, use_lq]
+        keep_lq = ca.Function("mpc_step_qp_lq", passed + a_in + lq_in, passed + [0, 1])
+        # a Switch again: HPIPM (and its retry) are evaluated only when the active-set answer is not certified
+        z, primal, dual, second_, source = ca.Function.if_else("mpc_step_qp_solve", keep_lq, hpipm)(
+            use_lq, z_lq, primal_lq, dual_lq, *data, *lq_args)
+        return self._finish(ins, names, Xw, Uw, targets, u_ref, z, primal, dual, second_, source, x_of, u_of, w)
+
+    def _finish(self, ins: list[ca.MX], names: list[str], Xw: ca.MX, Uw: ca.MX, targets: ca.MX, u_ref: ca.MX,
+                z: ca.MX, primal: ca.MX, dual: ca.MX, second: ca.MX, source: ca.MX, x_of: list[int | None],
+                u_of: list[int], w: list[int]) -> ca.Function:
+        """Step 7 of :meth:`build_function`: the full step from the QP's answer ``z`` (``second``: HPIPM's second
+        attempt ran; ``source``: 0 HPIPM's answer, 1 the active-set solver's, 2 HPIPM's polished by it), its
+        cost and ``info``; the Function."""
+        ocp, N, nx, nu = self.ocp, self.N, self.nx, self.nu
+        nv = int(z.numel())
         # ---------------------------------------------------------------- 7. the full step and its cost
         zp = ca.vertcat(z, 0)
         zero = int(nv)
@@ -619,15 +738,33 @@ class StructuredRTI:
         cost = ca.sum1(ca.mtimes(e[0:N, :] ** 2, ca.DM(ocp.Q))) + ca.sum1(ca.mtimes(du**2, ca.DM(ocp.R))) \
             + ca.mtimes([e[N, :], ca.DM(ocp.P), e[N, :].T])
         finite = ca.fabs(ca.sum1(z) + cost) < ca.inf
-        info = ca.vertcat(primal, dual, cost, finite, 1 - accepted)
+        info = ca.vertcat(primal, dual, cost, finite, second, source)
         return ca.Function("mpc_step", ins, [X_new, U_new, info], names, ["X", "U", "info"])
 
     @staticmethod
+    def _certificate(H: ca.DM, spA: ca.Sparsity, args: list[ca.MX], inequality: ca.DM) -> ca.Function:
+        """(z, lam_a, lam_x, g, a nonzeros, lba, uba, lbx, ubx) -> (primal residual, dual residual): the KKT
+        certificate of a QP answer with its multipliers (CasADi's convention: lam > 0 at an upper bound, < 0 at a
+        lower one; H z + g + A' lam_a + lam_x = 0), in the QP's own units."""
+        g, a_nz, lba, uba, lbx, ubx = args
+        nv, na = spA.size2(), spA.size1()
+        z, lam_a, lam_x = ca.MX.sym("z", nv), ca.MX.sym("lam_a", na), ca.MX.sym("lam_x", nv)
+        a = ca.MX(spA, a_nz)
+        # (each term its own reduction, and a' lam_a as the row lam_a' a: no copy or transpose of A in C)
+        Az = ca.mtimes(a, z)
+        primal = ca.fmax(ca.fmax(ca.mmax(lba - Az), ca.mmax(Az - uba)),
+                         ca.fmax(ca.mmax(lbx - z), ca.mmax(z - ubx)))
+        stat = ca.mtimes(H, z) + g + ca.mtimes(lam_a.T, a).T + lam_x
+        comp_x = ca.fmax(lam_x, 0) * (ubx - z) + ca.fmax(-lam_x, 0) * (z - lbx)  # one factor is 0 in each
+        comp_a = inequality * (ca.fmax(lam_a, 0) * (uba - Az) + ca.fmax(-lam_a, 0) * (Az - lba))
+        dual = ca.fmax(ca.mmax(ca.fabs(stat)), ca.fmax(ca.mmax(comp_x), ca.mmax(comp_a)))
+        return ca.Function("mpc_step_qp_certificate", [z, lam_a, lam_x, *args], [primal, dual])
+
+    @staticmethod
     def _certified_qp(name: str, mode: str, mu0: float, limit: int, tol: float, H: ca.DM, spA: ca.Sparsity,
-                      args: list[ca.MX], inequality: ca.DM, structure: dict[str, Any]) -> ca.Function:
+                      args: list[ca.MX], certificate: ca.Function, structure: dict[str, Any]) -> ca.Function:
         """(g, a nonzeros, lba, uba, lbx, ubx) -> (z, primal residual, dual residual): HPIPM with ``mode``,
-        ``mu0`` and iteration ``limit``, and the KKT certificate of its answer (CasADi's multiplier convention:
-        lam > 0 at an upper bound, < 0 at a lower one)."""
+        ``mu0`` and iteration ``limit``, and the KKT ``certificate`` (:meth:`_certificate`) of its answer."""
         conic = ca.conic(name + "_hpipm", "hpipm", {"h": H.sparsity(), "a": spA}, {
             "N": structure["N"], "nx": structure["nx"], "nu": structure["nu"], "ng": structure["ng"],
             "inf": _HPIPM_INF, "error_on_fail": False,
@@ -635,19 +772,11 @@ class StructuredRTI:
                       "res_d_max": tol, "res_m_max": tol},
         })
         g, a_nz, lba, uba, lbx, ubx = args
-        a = ca.MX(spA, a_nz)
-        sol = conic(h=H, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        sol = conic(h=H, g=g, a=ca.MX(spA, a_nz), lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         # every output is requested: CasADi 3.8's hpipm interface writes them all (a NULL output crashes)
         z, lam_a, lam_x, qp_cost = sol["x"], sol["lam_a"], sol["lam_x"], sol["cost"]
-        # (each term its own reduction, and a' lam_a as the row lam_a' a: no copy or transpose of A in C)
-        Az = ca.mtimes(a, z)
-        primal = ca.fmax(ca.fmax(ca.mmax(lba - Az), ca.mmax(Az - uba)),
-                         ca.fmax(ca.mmax(lbx - z), ca.mmax(z - ubx))) + 0 * qp_cost
-        stat = ca.mtimes(H, z) + g + ca.mtimes(lam_a.T, a).T + lam_x
-        comp_x = ca.fmax(lam_x, 0) * (ubx - z) + ca.fmax(-lam_x, 0) * (z - lbx)  # one factor is 0 in each
-        comp_a = inequality * (ca.fmax(lam_a, 0) * (uba - Az) + ca.fmax(-lam_a, 0) * (Az - lba))
-        dual = ca.fmax(ca.mmax(ca.fabs(stat)), ca.fmax(ca.mmax(comp_x), ca.mmax(comp_a)))
-        return ca.Function(name, args, [z, primal, dual])
+        primal, dual = certificate(z, lam_a, lam_x, *args)
+        return ca.Function(name, args, [z, primal + 0 * qp_cost, dual])
 
     # ------------------------------------------------------------------ running
     def reset(self) -> None:
@@ -695,7 +824,7 @@ class StructuredRTI:
             self._trigger()
             solver_time += time.perf_counter() - start
             if self._buffer.ret():  # the evaluation failed (e.g. the uncompiled plugin raised)
-                self.info_out[:] = (math.nan, math.nan, math.nan, 0.0, 0.0)
+                self.info_out[:] = (math.nan, math.nan, math.nan, 0.0, 0.0, 0.0)
             status, raw = self.status_of(self.info_out)
             if not status.usable or iteration + 1 == limit:
                 break
@@ -714,8 +843,10 @@ class StructuredRTI:
 
     def status_of(self, info: np.ndarray) -> tuple[MPCStatus, str]:
         """The status of one QP from the step's ``info`` output (table in :mod:`controllers.mpc.results`)."""
-        primal, dual, _, finite, second = (float(v) for v in info)
-        attempt = f"hpipm ({HPIPM_RETRY[0]} mode, second attempt)" if second > 0.5 else "hpipm"
+        primal, dual, _, finite, second, source = (float(v) for v in info)
+        hpipm = f"hpipm ({HPIPM_RETRY[0]} mode, second attempt)" if second > 0.5 else "hpipm"
+        attempt = ("riccati active set" if 0.5 < source < 1.5 else
+                   f"{hpipm} + active-set polish" if source > 1.5 else hpipm)
         if finite < 0.5 or not (math.isfinite(primal) and math.isfinite(dual)):
             return MPCStatus.NUMERICAL_ERROR, f"{attempt}: non-finite QP solution"
         if primal > self.certificate_tolerance:

@@ -23,7 +23,8 @@ or PyPI (the ``daqp==0.5.1`` sdist; ``--no-download`` forbids that).
 
 ``export c --mpc`` writes the NMPC's real-time-iteration step (solver ``fast``, as ``mrctrl track`` runs it)
 as self-contained C99: the disturbance observer (``--observer``, default on), the compiled RTI (reference
-and targets, shifted warm start, linearisation, the OCP QP solved by HPIPM, KKT certificate), the plan kept
+and targets, shifted warm start, linearisation, the OCP QP solved by the Riccati active-set solver, by HPIPM
+when that answer is not certified, KKT certificate), the plan kept
 between calls, the fallback (previous plan, then hover), the rotor-limit clip and the status, with no heap
 allocation inside the call. ``--trajectory`` compiles a built-in reference into the step, or (``sampled``,
 the default) the caller passes (N+1) x 15 reference samples each step (the check data then use the

@@ -67,7 +67,8 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                    help="seed of the turbulence, the plant's dispersion and sensor noise (default 0)")
     p.add_argument("--controller", choices=CONTROLLERS, default="mpc", help="controller (default mpc)")
     p.add_argument("--solver", choices=SOLVER_NAMES, default="fast",
-                   help="MPC solver: fast (real-time iteration on the sparse QP, HPIPM; default), rti-dense (the "
+                   help="MPC solver: fast (real-time iteration on the sparse QP: Riccati active set, HPIPM; default), "
+                        "rti-dense (the "
                         "condensed RTI with DAQP), ipopt (warm-started IPOPT), sqp, fatrop")
     add_airframe_arguments(p)
     add_authority_threshold(p)

@@ -1,0 +1,298 @@
+/* mrctrl: the real-time iteration's QP over its input bounds by Riccati recursions: the QP without the
+   inequalities, or with a set of inputs fixed at their bounds, and a primal-dual active-set method over those
+   sets (controllers/mpc/riccati.py). Compiled inside the NMPC's step with these defined before it:
+     MRCTRL_LQ_N           horizon N
+     MRCTRL_LQ_NX          states per stage (12; must be even)
+     MRCTRL_LQ_NW          inputs per stage (the working rotors)
+     MRCTRL_LQ_ITERATIONS  active-set changes allowed (0: one solve with the seed's set, no check of it)
+     mrctrl_lq_q[NX], mrctrl_lq_r[NW], mrctrl_lq_p[NX*NX]   the diagonal stage weights and the terminal weight
+                                                            (column-major), exact constants
+   Arguments, all column-major:
+     arg[0] A    (NX x NX N)  stage Jacobians d x_{k+1} / d x_k, stage k in columns k NX .. k NX + NX - 1
+     arg[1] B    (NX x NW N)  d x_{k+1} / d u_k over the working rotors
+     arg[2] c    (NX x N)     defect: dx_{k+1} = A_k dx_k + B_k du_k + c_k
+     arg[3] q    (NX x N)     gradient of the cost in dx_k, k = 1..N (column k - 1)
+     arg[4] r    (NW x N)     gradient of the cost in du_k
+     arg[5] lo   (NW x N)     lower bounds of du_k
+     arg[6] hi   (NW x N)     upper bounds of du_k
+     arg[7] seed (NW x N)     the first active set: > 0.5 fixed at hi, < -0.5 fixed at lo, else free
+   Results:
+     res[0] dX    (NX x N)    dx_1 .. dx_N (dx_0 = 0: the measured state)
+     res[1] dU    (NW x N)    du_0 .. du_{N-1}
+     res[2] lam   (NX x N)    the multipliers of the shooting constraints A_k dx_k + B_k du_k - dx_{k+1} = -c_k
+                              (CasADi's sign: H z + g + A' lam + lam_u = 0), from the exact adjoint recursion
+     res[3] lam_u (NW x N)    the multipliers of the fixed bounds (> 0 at hi, < 0 at lo; 0 for free inputs)
+     res[4] info  (2)         ok (1: every pivot positive, the answer finite and, with MRCTRL_LQ_ITERATIONS > 0,
+                              the active set unchanged by its last update), active-set changes made
+   The QP: min sum_k 0.5 du_k' R du_k + r_k' du_k + sum_{k=1}^{N-1} 0.5 dx_k' Q dx_k + q_k' dx_k
+                 + 0.5 dx_N' P dx_N + q_N' dx_N   s.t. the shooting constraints and lo <= du <= hi.
+   One solve with a set: the fixed inputs are eliminated stage by stage (R is diagonal), a backward Riccati
+   pass, a forward pass, the adjoint recursion and the fixed bounds' multipliers. The update (Hintermueller, Ito
+   and Kunisch's primal-dual active set method, a semismooth Newton method): a fixed input stays fixed while its
+   multiplier has the bound's sign, a free one is fixed at the bound it violates; an unchanged set is the QP's
+   KKT point (the step's certificate checks it again).
+
+   Every product is written over state-length columns held as NX/2 two-lane vectors (GCC/Clang vector
+   extensions: SSE2 on x86-64, NEON on AArch64, scalar code elsewhere), out = sum_l M(:, l) s_l, so that the
+   compiler keeps a column in registers. The gains of the backward pass are kept in thread-local storage
+   (MRCTRL_LQ_STORAGE, overridable). */
+#if !defined(__GNUC__)
+#error "riccati.c needs the GCC/Clang vector extensions"
+#endif
+#if MRCTRL_LQ_NX % 2 != 0
+#error "riccati.c: MRCTRL_LQ_NX must be even"
+#endif
+#ifndef MRCTRL_LQ_STORAGE
+#define MRCTRL_LQ_STORAGE static __thread
+#endif
+#define LQ_NX MRCTRL_LQ_NX
+#define LQ_NW MRCTRL_LQ_NW
+#define LQ_N MRCTRL_LQ_N
+#define LQ_NV (LQ_NX / 2)
+
+typedef double mrctrl_v2 __attribute__((vector_size(16)));
+
+typedef struct { mrctrl_v2 v[LQ_NV]; } mrctrl_col;  /* one state-length column */
+
+MRCTRL_LQ_STORAGE mrctrl_col mrctrl_lq_gain[LQ_N][LQ_NW];  /* K_k' by columns: du_i = K'(:, i) . dx + kff_i */
+MRCTRL_LQ_STORAGE double mrctrl_lq_feed[LQ_N][LQ_NW];
+
+static inline mrctrl_col mrctrl_load(const double *x) {
+  mrctrl_col c;
+  int i;
+  for (i = 0; i < LQ_NV; ++i) __builtin_memcpy(&c.v[i], x + 2 * i, sizeof(mrctrl_v2));
+  return c;
+}
+
+static inline void mrctrl_store(double *x, const mrctrl_col *c) {
+  int i;
+  for (i = 0; i < LQ_NV; ++i) __builtin_memcpy(x + 2 * i, &c->v[i], sizeof(mrctrl_v2));
+}
+
+/* acc + sum_{l < n} M[l] s[l * stride] */
+static inline mrctrl_col mrctrl_combine(mrctrl_col acc, const mrctrl_col *M, const double *s, int stride, int n) {
+  int i, l;
+  for (l = 0; l < n; ++l) {
+    mrctrl_v2 f = {s[l * stride], s[l * stride]};
+#pragma GCC unroll 16
+    for (i = 0; i < LQ_NV; ++i) acc.v[i] += M[l].v[i] * f;
+  }
+  return acc;
+}
+
+static inline double mrctrl_dot(const mrctrl_col *a, const mrctrl_col *b) {
+  mrctrl_v2 s = a->v[0] * b->v[0];
+  int i;
+  for (i = 1; i < LQ_NV; ++i) s += a->v[i] * b->v[i];
+  return s[0] + s[1];
+}
+
+
+/* one solve with the active set `fix` (+1 at hi, -1 at lo, 0 free); returns 0 when a pivot was not positive */
+static int mrctrl_lq_solve_set(const double** arg, double** res, const signed char fix[LQ_N][LQ_NW]) {
+  const double *A = arg[0], *B = arg[1], *c = arg[2], *q = arg[3], *r = arg[4], *lo = arg[5], *hi = arg[6];
+  double *dX = res[0], *dU = res[1], *lam = res[2], *lam_u = res[3];
+  mrctrl_col P[LQ_NX], p;                       /* value function of stage k + 1 (P by columns, symmetric) */
+  mrctrl_col Ak[LQ_NX], At[LQ_NX], Bk[LQ_NW];   /* the stage's A, A', B by columns */
+  mrctrl_col PA[LQ_NX], PB[LQ_NW], Pc, Y[LQ_NW], x, zero, hx_fixed;
+  double Huu[LQ_NW * LQ_NW], L[LQ_NW * LQ_NW], hu[LQ_NW], u[LQ_NW], v[LQ_NW];
+  int i, j, l, k, ok = 1;
+  for (i = 0; i < LQ_NV; ++i) zero.v[i] = (mrctrl_v2) {0.0, 0.0};
+  for (j = 0; j < LQ_NX; ++j) P[j] = mrctrl_load(mrctrl_lq_p + j * LQ_NX);
+  p = mrctrl_load(q + (LQ_N - 1) * LQ_NX);
+  for (k = LQ_N - 1; k >= 0; --k) {
+    const double *ak = A + k * LQ_NX * LQ_NX, *bk = B + k * LQ_NX * LQ_NW;
+    mrctrl_col *KT = mrctrl_lq_gain[k];
+    double *kff = mrctrl_lq_feed[k];
+    int nfix = 0;
+    for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
+    for (j = 0; j < LQ_NW; ++j) Bk[j] = mrctrl_load(bk + j * LQ_NX);
+    /* PA = P A, PB = P B, Pc = P c + p */
+    for (j = 0; j < LQ_NX; ++j) PA[j] = mrctrl_combine(zero, P, ak + j * LQ_NX, 1, LQ_NX);
+    for (j = 0; j < LQ_NW; ++j) PB[j] = mrctrl_combine(zero, P, bk + j * LQ_NX, 1, LQ_NX);
+    Pc = mrctrl_combine(p, P, c + k * LQ_NX, 1, LQ_NX);
+    /* Huu = R + B' P B, hu = r + B' Pc, and Hux' = A' P B (columns Y[i] = row i of Hux) */
+    for (j = 0; j < LQ_NW; ++j) {
+      for (i = 0; i <= j; ++i) Huu[j * LQ_NW + i] = mrctrl_dot(Bk + i, PB + j);
+      Huu[j * LQ_NW + j] += mrctrl_lq_r[j];
+      hu[j] = r[k * LQ_NW + j] + mrctrl_dot(Bk + j, &Pc);
+    }
+    for (j = 0; j < LQ_NX; ++j)
+      for (i = 0; i < LQ_NX; ++i) At[j].v[i / 2][i % 2] = ak[i * LQ_NX + j];
+    for (i = 0; i < LQ_NW; ++i) Y[i] = mrctrl_combine(zero, At, (const double *) PB[i].v, 1, LQ_NX);
+    /* the fixed inputs (value v): their effect moves into hu (free rows) and into the gradient in x */
+    hx_fixed = zero;
+    for (i = 0; i < LQ_NW; ++i) {
+      v[i] = fix[k][i] > 0 ? hi[k * LQ_NW + i] : fix[k][i] < 0 ? lo[k * LQ_NW + i] : 0.0;
+      nfix += fix[k][i] != 0;
+    }
+    if (nfix) {
+      for (i = 0; i < LQ_NW; ++i) {
+        if (!fix[k][i]) continue;
+        mrctrl_v2 f = {v[i], v[i]};
+        for (l = 0; l < LQ_NV; ++l) hx_fixed.v[l] += Y[i].v[l] * f;
+        for (j = 0; j < LQ_NW; ++j)
+          if (!fix[k][j]) hu[j] += (j <= i ? Huu[i * LQ_NW + j] : Huu[j * LQ_NW + i]) * v[i];
+      }
+      for (i = 0; i < LQ_NW; ++i) {
+        if (!fix[k][i]) continue;
+        Y[i] = zero;
+        hu[i] = -v[i];
+        for (j = 0; j < LQ_NW; ++j) {
+          if (j <= i) Huu[i * LQ_NW + j] = 0.0; else Huu[j * LQ_NW + i] = 0.0;
+        }
+        Huu[i * LQ_NW + i] = 1.0;
+      }
+    }
+    /* Cholesky Huu = L L' (L lower, column-major; the upper triangle of Huu is read) */
+    for (j = 0; j < LQ_NW; ++j) {
+      double d = Huu[j * LQ_NW + j];
+      for (l = 0; l < j; ++l) d -= L[l * LQ_NW + j] * L[l * LQ_NW + j];
+      if (!(d > 0.0)) { ok = 0; d = 1.0; }
+      d = sqrt(d);
+      L[j * LQ_NW + j] = d;
+      for (i = j + 1; i < LQ_NW; ++i) {
+        double w = Huu[i * LQ_NW + j];
+        for (l = 0; l < j; ++l) w -= L[l * LQ_NW + i] * L[l * LQ_NW + j];
+        L[j * LQ_NW + i] = w / d;
+      }
+    }
+    /* Y = L^{-1} Hux, y = L^{-1} hu (forward substitution over the rows of Hux, the columns Y[i]), then
+       K = -L'^{-1} Y, kff = -L'^{-1} y (backward substitution) */
+    for (i = 0; i < LQ_NW; ++i) {
+      mrctrl_col t = Y[i];
+      double w = hu[i], inv = 1.0 / L[i * LQ_NW + i];
+      for (l = 0; l < i; ++l) {
+        mrctrl_v2 f = {L[l * LQ_NW + i], L[l * LQ_NW + i]};
+        for (j = 0; j < LQ_NV; ++j) t.v[j] -= f * Y[l].v[j];
+        w -= L[l * LQ_NW + i] * hu[l];
+      }
+      for (j = 0; j < LQ_NV; ++j) Y[i].v[j] = t.v[j] * (mrctrl_v2) {inv, inv};
+      hu[i] = w * inv;
+    }
+    for (i = LQ_NW - 1; i >= 0; --i) {
+      mrctrl_col t = Y[i];
+      double w = hu[i], inv = 1.0 / L[i * LQ_NW + i];
+      for (l = i + 1; l < LQ_NW; ++l) {
+        mrctrl_v2 f = {L[i * LQ_NW + l], L[i * LQ_NW + l]};
+        for (j = 0; j < LQ_NV; ++j) t.v[j] -= f * KT[l].v[j];
+        w -= L[i * LQ_NW + l] * kff[l];
+      }
+      for (j = 0; j < LQ_NV; ++j) KT[i].v[j] = t.v[j] * (mrctrl_v2) {inv, inv};
+      kff[i] = w * inv;
+    }
+    for (i = 0; i < LQ_NW; ++i) {
+      for (j = 0; j < LQ_NV; ++j) KT[i].v[j] = -KT[i].v[j];
+      kff[i] = -kff[i];
+    }
+    if (k == 0) break;
+    /* value of stage k: P = Q + A' P A - Y' Y, p = q + A' Pc + Hux(fixed, :)' v - Y' y */
+    for (j = 0; j < LQ_NX; ++j) {
+      mrctrl_col col = mrctrl_combine(zero, At, (const double *) PA[j].v, 1, LQ_NX);
+      for (l = 0; l < LQ_NW; ++l) {
+        double y = Y[l].v[j / 2][j % 2];
+        mrctrl_v2 f = {-y, -y};
+        for (i = 0; i < LQ_NV; ++i) col.v[i] += Y[l].v[i] * f;
+      }
+      col.v[j / 2][j % 2] += mrctrl_lq_q[j];
+      P[j] = col;
+    }
+    for (j = 0; j < LQ_NX; ++j)  /* symmetric to rounding: make it exactly so */
+      for (i = 0; i < j; ++i) {
+        double m = 0.5 * (P[j].v[i / 2][i % 2] + P[i].v[j / 2][j % 2]);
+        P[j].v[i / 2][i % 2] = m;
+        P[i].v[j / 2][j % 2] = m;
+      }
+    p = mrctrl_combine(mrctrl_load(q + (k - 1) * LQ_NX), At, (const double *) Pc.v, 1, LQ_NX);
+    for (i = 0; i < LQ_NV; ++i) p.v[i] += hx_fixed.v[i];
+    for (l = 0; l < LQ_NW; ++l) {
+      mrctrl_v2 f = {-hu[l], -hu[l]};
+      for (i = 0; i < LQ_NV; ++i) p.v[i] += Y[l].v[i] * f;
+    }
+  }
+  /* forward pass from dx_0 = 0 (a fixed input is exactly its bound: its gain row is zero) */
+  x = zero;
+  for (k = 0; k < LQ_N; ++k) {
+    const double *ak = A + k * LQ_NX * LQ_NX, *bk = B + k * LQ_NX * LQ_NW;
+    const mrctrl_col *KT = mrctrl_lq_gain[k];
+    mrctrl_col y;
+    for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
+    for (j = 0; j < LQ_NW; ++j) Bk[j] = mrctrl_load(bk + j * LQ_NX);
+    for (i = 0; i < LQ_NW; ++i) u[i] = fix[k][i] ? mrctrl_lq_feed[k][i] : mrctrl_lq_feed[k][i] + mrctrl_dot(KT + i, &x);
+    y = mrctrl_combine(mrctrl_load(c + k * LQ_NX), Ak, (const double *) x.v, 1, LQ_NX);
+    y = mrctrl_combine(y, Bk, u, 1, LQ_NW);
+    for (i = 0; i < LQ_NW; ++i) dU[k * LQ_NW + i] = u[i];
+    mrctrl_store(dX + k * LQ_NX, &y);
+    x = y;
+  }
+  /* multipliers: lam_{N-1} = P dx_N + q_N, lam_{k-1} = Q dx_k + q_k + A_k' lam_k; for a fixed input
+     lam_u = -(R du + r + B' lam) (the stationarity of its row) */
+  for (j = 0; j < LQ_NX; ++j) P[j] = mrctrl_load(mrctrl_lq_p + j * LQ_NX);
+  x = mrctrl_combine(mrctrl_load(q + (LQ_N - 1) * LQ_NX), P, dX + (LQ_N - 1) * LQ_NX, 1, LQ_NX);
+  mrctrl_store(lam + (LQ_N - 1) * LQ_NX, &x);
+  for (k = LQ_N - 1; k >= 0; --k) {
+    const double *ak = A + k * LQ_NX * LQ_NX, *bk = B + k * LQ_NX * LQ_NW;
+    mrctrl_col l_k = x;  /* lam_k */
+    for (i = 0; i < LQ_NW; ++i) {
+      if (!fix[k][i]) { lam_u[k * LQ_NW + i] = 0.0; continue; }
+      Bk[i] = mrctrl_load(bk + i * LQ_NX);
+      lam_u[k * LQ_NW + i] = -(mrctrl_lq_r[i] * dU[k * LQ_NW + i] + r[k * LQ_NW + i] + mrctrl_dot(Bk + i, &l_k));
+    }
+    if (k == 0) break;
+    for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
+    for (i = 0; i < LQ_NX; ++i)
+      lam[(k - 1) * LQ_NX + i] = q[(k - 1) * LQ_NX + i] + mrctrl_lq_q[i] * dX[(k - 1) * LQ_NX + i]
+                                 + mrctrl_dot(Ak + i, &l_k);
+    x = mrctrl_load(lam + (k - 1) * LQ_NX);
+  }
+  return ok;
+}
+
+static int mrctrl_lq_riccati(const double** arg, double** res) {
+  MRCTRL_LQ_STORAGE signed char fix[LQ_N][LQ_NW];
+  const double *lo = arg[5], *hi = arg[6], *seed = arg[7];
+  double *dU, *lam_u, total = 0.0;
+  int i, j, k, ok = 1, it, changes = 0;
+  {  /* inputs and results must not share memory (CasADi gives a call distinct work vectors; checked anyway) */
+    const double *in_lo[8], *in_hi[8], *out_lo[4], *out_hi[4];
+    const int in_n[8] = {LQ_NX * LQ_NX * LQ_N, LQ_NX * LQ_NW * LQ_N, LQ_NX * LQ_N, LQ_NX * LQ_N, LQ_NW * LQ_N,
+                         LQ_NW * LQ_N, LQ_NW * LQ_N, LQ_NW * LQ_N};
+    const int out_n[4] = {LQ_NX * LQ_N, LQ_NW * LQ_N, LQ_NX * LQ_N, LQ_NW * LQ_N};
+    for (i = 0; i < 8; ++i) { in_lo[i] = arg[i]; in_hi[i] = arg[i] + in_n[i]; }
+    for (i = 0; i < 4; ++i) { out_lo[i] = res[i]; out_hi[i] = res[i] + out_n[i]; }
+    for (i = 0; i < 4; ++i) {
+      if (!res[i]) ok = 0;
+      for (j = 0; j < 8; ++j) if (!arg[j] || (out_lo[i] < in_hi[j] && in_lo[j] < out_hi[i])) ok = 0;
+      for (j = 0; j < i; ++j) if (out_lo[i] < out_hi[j] && out_lo[j] < out_hi[i]) ok = 0;
+    }
+    if (!ok || !res[4]) {
+      if (res[4]) { res[4][0] = 0.0; res[4][1] = 0.0; }
+      return 0;
+    }
+  }
+  dU = res[1];
+  lam_u = res[3];
+  for (k = 0; k < LQ_N; ++k)
+    for (i = 0; i < LQ_NW; ++i) fix[k][i] = seed[k * LQ_NW + i] > 0.5 ? 1 : seed[k * LQ_NW + i] < -0.5 ? -1 : 0;
+  for (it = 0;; ++it) {
+    int changed = 0;
+    ok = mrctrl_lq_solve_set(arg, res, (const signed char (*)[LQ_NW]) fix);
+    if (MRCTRL_LQ_ITERATIONS == 0 || !ok) break;
+    for (k = 0; k < LQ_N; ++k)
+      for (i = 0; i < LQ_NW; ++i) {
+        int m = k * LQ_NW + i, f = fix[k][i];
+        double du = dU[m], l = lam_u[m];
+        int g = f > 0 ? (l >= 0.0 ? 1 : 0) : f < 0 ? (l <= 0.0 ? -1 : 0) : du > hi[m] ? 1 : du < lo[m] ? -1 : 0;
+        if (g != f) { fix[k][i] = (signed char) g; changed = 1; }
+      }
+    if (!changed) break;
+    ++changes;
+    if (it == MRCTRL_LQ_ITERATIONS) { ok = 0; break; }
+  }
+  for (i = 0; i < LQ_NX * LQ_N; ++i) total += res[0][i] + res[2][i];
+  for (i = 0; i < LQ_NW * LQ_N; ++i) total += dU[i] + lam_u[i];
+  if (!(total - total == 0.0)) ok = 0;  /* a NaN or an infinity somewhere */
+  res[4][0] = ok ? 1.0 : 0.0;
+  res[4][1] = (double) changes;
+  return 0;
+}

@@ -1,0 +1,181 @@
+"""The real-time iteration's QP over its input bounds by Riccati recursions: an active-set method (issue 12).
+
+The RTI's QP (variables dx_1..dx_N, du_0..du_{N-1}; dx_0 = 0: the measured state)::
+
+    min  sum_k 0.5 du_k' R du_k + r_k' du_k  +  sum_{k=1}^{N-1} 0.5 dx_k' Q dx_k + q_k' dx_k
+         + 0.5 dx_N' P dx_N + q_N' dx_N
+    s.t. dx_{k+1} = A_k dx_k + B_k du_k + c_k,   lo_k <= du_k <= hi_k
+
+with Q, R diagonal and P the terminal weight (:class:`controllers.mpc.ocp.TrackingOCP`). For a set of inputs held
+at their bounds the rest is an equality-constrained LQ problem, solved exactly by one backward Riccati pass, a
+forward pass and the adjoint recursion for the multipliers, O(N (nx^3 + nx^2 nu)): with R diagonal a fixed input
+simply drops out of its stage. Over the sets, a primal-dual active-set method (Hintermueller, Ito and Kunisch
+2003, a semismooth Newton method for box constraints): a fixed input stays fixed while its multiplier has the
+sign of its bound, a free input is fixed at a bound it violates; a set that the update leaves unchanged is the
+QP's KKT point. The compiled step (:mod:`controllers.mpc.step`) starts it from the warm start's active set (the
+previous plan's inputs at a bound): in tracking no bound is active and it is one recursion; where rotor limits
+become active or inactive it takes a few. Its answer passes the step's KKT certificate (the one HPIPM's answers
+pass) or the step hands the QP to HPIPM, and then polishes HPIPM's answer with it, started from the bounds HPIPM
+found. The answer is the QP's minimiser to rounding: an active-set answer, exact at the bounds, where HPIPM's
+interior point stays near them.
+
+Limits: only the stages' input boxes (with a tilt bound or a rate limit between stages the step runs it with no
+active-set change: the QP without inequalities, kept when it meets them). At most ``iterations`` changes of the
+set (cycling is possible in theory; the step then runs HPIPM).
+
+The method is ``riccati.c``, compiled into the step's library: CasADi generates the step with a placeholder
+Function (:func:`lq_function`; the same method in CasADi, unrolled, is what runs when the step is not compiled
+and what the tests hold the C code to) and :func:`patch_lq` replaces the placeholder's generated body by the C
+code with this OCP's weights as exact constants.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+LQ_FUNCTION_NAME = "mrctrl_lq_solve"
+"""The name of the placeholder Function in the step (and in the comment CasADi writes before its C body)."""
+
+_SOURCE = Path(__file__).with_name("riccati.c")
+
+
+def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: int = 0,
+                placeholder: bool = False) -> ca.Function:
+    """``mrctrl_lq_solve``: (A (nx, nx N), B (nx, nw N), c (nx, N), q (nx, N), r (nw, N), lo (nw, N), hi (nw, N),
+    seed (nw, N)) -> (dX (nx, N), dU (nw, N), lam (nx, N), lam_u (nw, N), info (2)) as in ``riccati.c``, written
+    in CasADi (SX stage Functions called N times per solve, the ``iterations`` + 1 solves of the active-set method
+    unrolled): the step's uncompiled form and the reference the tests hold the C code to. ``info`` = [ok,
+    active-set changes]; ok is 1 when the answer is finite and (with ``iterations`` > 0) the active set stood
+    (the C code also requires every pivot of the input Hessians to be positive).
+
+    With ``placeholder`` the body is zeros and ok = 0 (the step then runs HPIPM): the form compiled and patched
+    by :func:`patch_lq` (generating the recursion's CasADi code only to replace it would cost compile time), so
+    that code the patch does not fit stays correct."""
+    Q, R, P = np.asarray(Q, float), np.asarray(R, float), np.asarray(P, float)
+    nx, nw = Q.size, R.size
+    ins = [ca.MX.sym("A", nx, nx * N), ca.MX.sym("B", nx, nw * N), ca.MX.sym("c", nx, N), ca.MX.sym("q", nx, N),
+           ca.MX.sym("r", nw, N), ca.MX.sym("lo", nw, N), ca.MX.sym("hi", nw, N), ca.MX.sym("seed", nw, N)]
+    names = (["A", "B", "c", "q", "r", "lo", "hi", "seed"], ["dX", "dU", "lam", "lam_u", "info"])
+    if placeholder:
+        # ok = 0 (NaN for a NaN A: not > 0.5 either), an expression of A: CasADi folds a call whose outputs depend
+        # on no non-constant argument (e.g. a zero seed), and the C body would then never be called
+        ok = ca.fmin(ca.fabs(ins[0][0, 0]), 0)
+        return ca.Function(LQ_FUNCTION_NAME, ins, [ca.MX.zeros(nx, N), ca.MX.zeros(nw, N), ca.MX.zeros(nx, N),
+                                                   ca.MX.zeros(nw, N), ca.vertcat(ok, 0)], *names,
+                           {"never_inline": True})
+    # one backward stage with the inputs where `fixed` is 1 held at `value` (R diagonal: they drop out)
+    Ps, ps = ca.SX.sym("P", nx, nx), ca.SX.sym("p", nx)
+    As, Bs, cs, qs, rs = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nw), ca.SX.sym("c", nx), ca.SX.sym("q", nx), \
+        ca.SX.sym("r", nw)
+    fixed, value = ca.SX.sym("fixed", nw), ca.SX.sym("value", nw)
+    Pc = ca.mtimes(Ps, cs) + ps
+    Huu = ca.DM(np.diag(R)) + ca.mtimes([Bs.T, Ps, Bs])
+    Hux = ca.mtimes([Bs.T, Ps, As])
+    hu = rs + ca.mtimes(Bs.T, Pc)
+    fv = fixed * value
+    free = 1 - fixed
+    D = ca.diag(free)
+    hx_fixed = ca.mtimes(Hux.T, fv)
+    hu_m = free * (hu + ca.mtimes(Huu, fv)) - fv
+    Huu_m = ca.mtimes([D, Huu, D]) + ca.diag(fixed)
+    Hux_m = ca.mtimes(D, Hux)
+    gains = -ca.solve(Huu_m, ca.horzcat(Hux_m, hu_m))
+    K, kff = gains[:, :nx], gains[:, nx]
+    P_prev = ca.DM(np.diag(Q)) + ca.mtimes([As.T, Ps, As]) + ca.mtimes(Hux_m.T, K)
+    p_prev = qs + ca.mtimes(As.T, Pc) + hx_fixed + ca.mtimes(Hux_m.T, kff)
+    backward = ca.Function("mrctrl_lq_backward", [Ps, ps, As, Bs, cs, qs, rs, fixed, value],
+                           [0.5 * (P_prev + P_prev.T), p_prev, K, kff])
+    xs, Ks, ks = ca.SX.sym("x", nx), ca.SX.sym("K", nw, nx), ca.SX.sym("k", nw)
+    u = ca.mtimes(Ks, xs) + ks
+    forward = ca.Function("mrctrl_lq_forward", [xs, As, Bs, cs, Ks, ks], [ca.mtimes(As, xs) + ca.mtimes(Bs, u) + cs, u])
+
+    A, B, c, q, r, lo, hi, seed = ins
+    Ak = [A[:, k * nx:(k + 1) * nx] for k in range(N)]
+    Bk = [B[:, k * nw:(k + 1) * nw] for k in range(N)]
+
+    def solve(fix: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX]:
+        at_hi, at_lo = fix > 0.5, fix < -0.5
+        fixed_m = at_hi + at_lo
+        value_m = at_hi * hi + at_lo * lo
+        Pm, pm = ca.MX(ca.DM(P)), q[:, N - 1]
+        gain: list[Any] = [None] * N
+        for k in range(N - 1, -1, -1):
+            qk = q[:, k - 1] if k > 0 else ca.MX.zeros(nx)
+            Pm, pm, Kk, kk = backward(Pm, pm, Ak[k], Bk[k], c[:, k], qk, r[:, k], fixed_m[:, k], value_m[:, k])
+            gain[k] = (Kk, kk)
+        x = ca.MX.zeros(nx)
+        dX, dU = [], []
+        for k in range(N):
+            x, uk = forward(x, Ak[k], Bk[k], c[:, k], *gain[k])
+            dX.append(x)
+            dU.append(ca.if_else(fixed_m[:, k], value_m[:, k], uk))
+        lam: list[Any] = [None] * N
+        lam[N - 1] = ca.mtimes(ca.DM(P), dX[N - 1]) + q[:, N - 1]
+        for k in range(N - 1, 0, -1):
+            lam[k - 1] = q[:, k - 1] + ca.DM(Q) * dX[k - 1] + ca.mtimes(Ak[k].T, lam[k])
+        lam_u = [fixed_m[:, k] * -(ca.DM(R) * dU[k] + r[:, k] + ca.mtimes(Bk[k].T, lam[k])) for k in range(N)]
+        return ca.horzcat(*dX), ca.horzcat(*dU), ca.horzcat(*lam), ca.horzcat(*lam_u)
+
+    fix = ca.if_else(seed > 0.5, 1, ca.if_else(seed < -0.5, -1, 0))
+    stood = ca.MX(0)
+    changes = ca.MX(0)
+    for _ in range(int(iterations) + 1):
+        dXm, dUm, lamm, lam_um = solve(fix)
+        if iterations == 0:
+            break
+        new = ca.if_else(fix > 0.5, lam_um >= 0, ca.if_else(fix < -0.5, -(lam_um <= 0),
+                                                            (dUm > hi) - (dUm < lo)))
+        same = ca.sum1(ca.sum2(ca.fabs(new - fix))) == 0
+        first = ca.logic_and(same, ca.logic_not(stood))
+        changes = changes + ca.logic_and(ca.logic_not(same), ca.logic_not(stood))
+        stood = ca.logic_or(stood, first)
+        fix = ca.if_else(stood, fix, new)
+    finite = ca.fabs(ca.sum1(ca.vec(dXm)) + ca.sum1(ca.vec(dUm)) + ca.sum1(ca.vec(lamm)) + ca.sum1(ca.vec(lam_um))) \
+        < ca.inf
+    ok = finite if iterations == 0 else ca.logic_and(finite, stood)
+    return ca.Function(LQ_FUNCTION_NAME, ins, [dXm, dUm, lamm, lam_um, ca.vertcat(ok, changes)], *names,
+                       {"never_inline": True})
+
+
+def _c_array(name: str, values: np.ndarray) -> str:
+    body = ", ".join(float(v).hex() for v in np.ravel(values, order="F"))  # exact: hexadecimal floating constants
+    return f"static const double {name}[{np.size(values)}] = {{{body}}};\n"
+
+
+def lq_source(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: int = 0,
+              thread_local: bool = True) -> str:
+    """The C of ``riccati.c`` for this OCP: the sizes, the active-set changes allowed, the weights as exact
+    constants and the recursion. With ``thread_local`` False its storage is plain static (the C export: one
+    instance, no TLS)."""
+    Q, R, P = np.asarray(Q, float), np.asarray(R, float), np.asarray(P, float)
+    head = (f"#define MRCTRL_LQ_N {int(N)}\n#define MRCTRL_LQ_NX {Q.size}\n#define MRCTRL_LQ_NW {R.size}\n"
+            f"#define MRCTRL_LQ_ITERATIONS {int(iterations)}\n"
+            + ("" if thread_local else "#define MRCTRL_LQ_STORAGE static\n")
+            + _c_array("mrctrl_lq_q", Q) + _c_array("mrctrl_lq_r", R) + _c_array("mrctrl_lq_p", P))
+    return head + _SOURCE.read_text()
+
+
+_SIGNATURE = ("(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {")
+
+
+def patch_lq(source: str, c_code: str) -> str:
+    """Replace the generated body of the placeholder :data:`LQ_FUNCTION_NAME` by a call of the Riccati recursion
+    ``c_code`` (:func:`lq_source`), inserted before it. Leaves code that does not mention the placeholder as it
+    is; refuses code of another form (RuntimeError)."""
+    if LQ_FUNCTION_NAME not in source:
+        return source
+    mark = source.find(f"/* {LQ_FUNCTION_NAME}:(")
+    start = source.find("static int casadi_f", mark)
+    brace = source.find(_SIGNATURE, start)
+    end = source.find("\n}\n", brace)
+    if mark < 0 or start < 0 or brace < 0 or end < 0 or source.find("\n", mark) + 1 != start or source.count(
+            f"/* {LQ_FUNCTION_NAME}:(") != 1:
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated code of {LQ_FUNCTION_NAME} does not have the "
+                           "expected form; patch_lq knows CasADi 3.8")
+    head = source[start:brace + len(_SIGNATURE)]
+    body = "\n  (void) iw; (void) w; (void) mem;\n  return mrctrl_lq_riccati(arg, res);"
+    return source[:mark] + c_code + "\n" + source[mark:start] + head + body + source[end:]
