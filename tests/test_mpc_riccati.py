@@ -87,8 +87,8 @@ def test_c_recursion_equals_its_casadi_form_and_the_dense_kkt_solution(N, nw, se
     free = [np.full((nw, N), -1e9), np.full((nw, N), 1e9), np.zeros((nw, N))]  # bounds never active, no seed
     for iterations in (0, 10):
         compiled = _compiled_lq(N, Q, R, P, iterations)
-        casadi_out = _call(lq_function(N, Q, R, P, iterations), A, B, c, q, r, *free)
-        c_out = _call(compiled, A, B, c, q, r, *free)
+        casadi_out = _call(lq_function(N, Q, R, P, iterations), A, B, c, q, r, *free, iterations)
+        c_out = _call(compiled, A, B, c, q, r, *free, iterations)
         scale = max(1.0, np.abs(dX).max(), np.abs(lam).max())
         for out in (casadi_out, c_out):
             for got, want in zip(out[:3], (dX, dU, lam), strict=True):
@@ -120,7 +120,7 @@ def test_active_set_solver_gives_daqps_box_constrained_minimiser(N, nw, seed):
     wrong = np.where(rng.random((nw, N)) < 0.5, 1.0, -1.0)
     for seed_set in (np.zeros((nw, N)), wrong):
         for f in (compiled, lq_function(N, Q, R, P, 20)):
-            dX, dU, lam, lam_u, info = _call(f, A, B, c, q, r, lo, hi, seed_set)
+            dX, dU, lam, lam_u, info = _call(f, A, B, c, q, r, lo, hi, seed_set, 20)
             assert info[0].item() == 1.0 and info[1].item() >= 1
             np.testing.assert_allclose(dU, dU_ref, rtol=0, atol=1e-9 * np.abs(dU_ref).max())
             np.testing.assert_allclose(dX, z[x_cols].reshape(N, Q.size).T, rtol=0, atol=1e-8 * np.abs(dX).max())
@@ -128,8 +128,11 @@ def test_active_set_solver_gives_daqps_box_constrained_minimiser(N, nw, seed):
             # the multipliers: zero on free inputs, the bound's sign on fixed ones (> 0 at hi, < 0 at lo)
             at_hi, at_lo = dU == hi, dU == lo
             assert np.all(lam_u[~(at_hi | at_lo)] == 0) and np.all(lam_u[at_hi] >= 0) and np.all(lam_u[at_lo] <= 0)
-    # too few changes allowed: not ok (the step then hands the QP to HPIPM)
-    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong)[4][0].item() == 0.0
+    # too few changes allowed, at build time or by the call's limit: not ok (the step then hands the QP to HPIPM)
+    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong, 20)[4][0].item() == 0.0
+    for f in (compiled, lq_function(N, Q, R, P, 20)):
+        assert _call(f, A, B, c, q, r, lo, hi, wrong, 1)[4][0].item() == 0.0
+        assert _call(f, A, B, c, q, r, lo, hi, wrong, 0)[4][0].item() == 1.0  # one solve, not checked
 
 
 def test_c_recursion_reports_a_non_positive_input_hessian_and_non_finite_data():
@@ -139,16 +142,16 @@ def test_c_recursion_reports_a_non_positive_input_hessian_and_non_finite_data():
     free = [np.full((6, N), -1e9), np.full((6, N), 1e9), np.zeros((6, N))]
     R_bad = R.copy()
     R_bad[2] = -1e6  # R + B' P B is indefinite
-    assert _call(_compiled_lq(N, Q, R_bad, P), A, B, c, q, r, *free)[4][0].item() == 0.0
+    assert _call(_compiled_lq(N, Q, R_bad, P), A, B, c, q, r, *free, 0)[4][0].item() == 0.0
     good = _compiled_lq(N, Q, R, P, 10)
     A_nan = A.copy()
     A_nan[3, 5] = np.nan
-    assert _call(good, A_nan, B, c, q, r, *free)[4][0].item() == 0.0
-    assert _call(good, A, B, c, q, r, *free)[4][0].item() == 1.0
+    assert _call(good, A_nan, B, c, q, r, *free, 10)[4][0].item() == 0.0
+    assert _call(good, A, B, c, q, r, *free, 10)[4][0].item() == 1.0
     # the placeholder: never ok, also for NaN data
     ph = lq_function(N, Q, R, P, 10, placeholder=True)
-    assert _call(ph, A, B, c, q, r, *free)[4][0].item() == 0.0
-    assert not _call(ph, A_nan, B, c, q, r, *free)[4][0].item() > 0.5
+    assert _call(ph, A, B, c, q, r, *free, 10)[4][0].item() == 0.0
+    assert not _call(ph, A_nan, B, c, q, r, *free, 10)[4][0].item() > 0.5
 
 
 def test_patch_leaves_other_code_alone_and_refuses_an_unknown_form():

@@ -4,7 +4,8 @@
      MRCTRL_LQ_N           horizon N
      MRCTRL_LQ_NX          states per stage (12; must be even)
      MRCTRL_LQ_NW          inputs per stage (the working rotors)
-     MRCTRL_LQ_ITERATIONS  active-set changes allowed (0: one solve with the seed's set, no check of it)
+     MRCTRL_LQ_ITERATIONS  the most active-set changes a call may allow (0: one solve with the seed's set, no
+                           check of it)
      mrctrl_lq_q[NX], mrctrl_lq_r[NW], mrctrl_lq_p[NX*NX]   the diagonal stage weights and the terminal weight
                                                             (column-major), exact constants
    Arguments, all column-major:
@@ -16,6 +17,7 @@
      arg[5] lo   (NW x N)     lower bounds of du_k
      arg[6] hi   (NW x N)     upper bounds of du_k
      arg[7] seed (NW x N)     the first active set: > 0.5 fixed at hi, < -0.5 fixed at lo, else free
+     arg[8] limit (1)         active-set changes allowed in this call (at most MRCTRL_LQ_ITERATIONS)
    Results:
      res[0] dX    (NX x N)    dx_1 .. dx_N (dx_0 = 0: the measured state)
      res[1] dU    (NW x N)    du_0 .. du_{N-1}
@@ -49,6 +51,9 @@
 #define LQ_NW MRCTRL_LQ_NW
 #define LQ_N MRCTRL_LQ_N
 #define LQ_NV (LQ_NX / 2)
+/* the active-set update's tolerance on a multiplier's sign and on a bound's violation: degenerate bounds (active
+   with a zero multiplier) otherwise flip between fixed and free on rounding errors, and the method cycles */
+#define MRCTRL_LQ_TOL 1e-12
 
 typedef double mrctrl_v2 __attribute__((vector_size(16)));
 
@@ -251,6 +256,7 @@ static int mrctrl_lq_solve_set(const double** arg, double** res, const signed ch
 static int mrctrl_lq_riccati(const double** arg, double** res) {
   MRCTRL_LQ_STORAGE signed char fix[LQ_N][LQ_NW];
   const double *lo = arg[5], *hi = arg[6], *seed = arg[7];
+  int limit;
   double *dU, *lam_u, total = 0.0;
   int i, j, k, ok = 1, it, changes = 0;
   {  /* inputs and results must not share memory (CasADi gives a call distinct work vectors; checked anyway) */
@@ -265,29 +271,31 @@ static int mrctrl_lq_riccati(const double** arg, double** res) {
       for (j = 0; j < 8; ++j) if (!arg[j] || (out_lo[i] < in_hi[j] && in_lo[j] < out_hi[i])) ok = 0;
       for (j = 0; j < i; ++j) if (out_lo[i] < out_hi[j] && out_lo[j] < out_hi[i]) ok = 0;
     }
-    if (!ok || !res[4]) {
+    if (!ok || !res[4] || !arg[8]) {
       if (res[4]) { res[4][0] = 0.0; res[4][1] = 0.0; }
       return 0;
     }
   }
   dU = res[1];
   lam_u = res[3];
+  limit = arg[8][0] >= MRCTRL_LQ_ITERATIONS ? MRCTRL_LQ_ITERATIONS : arg[8][0] > 0.0 ? (int) arg[8][0] : 0;
   for (k = 0; k < LQ_N; ++k)
     for (i = 0; i < LQ_NW; ++i) fix[k][i] = seed[k * LQ_NW + i] > 0.5 ? 1 : seed[k * LQ_NW + i] < -0.5 ? -1 : 0;
   for (it = 0;; ++it) {
     int changed = 0;
     ok = mrctrl_lq_solve_set(arg, res, (const signed char (*)[LQ_NW]) fix);
-    if (MRCTRL_LQ_ITERATIONS == 0 || !ok) break;
+    if (limit == 0 || !ok) break;
     for (k = 0; k < LQ_N; ++k)
       for (i = 0; i < LQ_NW; ++i) {
         int m = k * LQ_NW + i, f = fix[k][i];
         double du = dU[m], l = lam_u[m];
-        int g = f > 0 ? (l >= 0.0 ? 1 : 0) : f < 0 ? (l <= 0.0 ? -1 : 0) : du > hi[m] ? 1 : du < lo[m] ? -1 : 0;
+        int g = f > 0 ? (l >= -MRCTRL_LQ_TOL ? 1 : 0) : f < 0 ? (l <= MRCTRL_LQ_TOL ? -1 : 0)
+                : du > hi[m] + MRCTRL_LQ_TOL ? 1 : du < lo[m] - MRCTRL_LQ_TOL ? -1 : 0;
         if (g != f) { fix[k][i] = (signed char) g; changed = 1; }
       }
     if (!changed) break;
     ++changes;
-    if (it == MRCTRL_LQ_ITERATIONS) { ok = 0; break; }
+    if (it == limit) { ok = 0; break; }
   }
   for (i = 0; i < LQ_NX * LQ_N; ++i) total += res[0][i] + res[2][i];
   for (i = 0; i < LQ_NW * LQ_N; ++i) total += dU[i] + lam_u[i];

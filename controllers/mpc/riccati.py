@@ -37,6 +37,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+UPDATE_TOLERANCE = 1e-12
+"""The active-set update's tolerance (``MRCTRL_LQ_TOL`` in ``riccati.c``) on a multiplier's sign and on a bound's
+violation, in the QP's units: a degenerate bound (active, multiplier zero) otherwise flips between fixed and free
+on rounding errors and the method cycles. Below the certificate's tolerances, which judge the answer."""
 LQ_FUNCTION_NAME = "mrctrl_lq_solve"
 """The name of the placeholder Function in the step (and in the comment CasADi writes before its C body)."""
 
@@ -46,11 +50,12 @@ _SOURCE = Path(__file__).with_name("riccati.c")
 def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: int = 0,
                 placeholder: bool = False) -> ca.Function:
     """``mrctrl_lq_solve``: (A (nx, nx N), B (nx, nw N), c (nx, N), q (nx, N), r (nw, N), lo (nw, N), hi (nw, N),
-    seed (nw, N)) -> (dX (nx, N), dU (nw, N), lam (nx, N), lam_u (nw, N), info (2)) as in ``riccati.c``, written
-    in CasADi (SX stage Functions called N times per solve, the ``iterations`` + 1 solves of the active-set method
-    unrolled): the step's uncompiled form and the reference the tests hold the C code to. ``info`` = [ok,
-    active-set changes]; ok is 1 when the answer is finite and (with ``iterations`` > 0) the active set stood
-    (the C code also requires every pivot of the input Hessians to be positive).
+    seed (nw, N), limit) -> (dX (nx, N), dU (nw, N), lam (nx, N), lam_u (nw, N), info (2)) as in ``riccati.c``,
+    written in CasADi (SX stage Functions called N times per solve, the ``iterations`` + 1 solves of the
+    active-set method unrolled): the step's uncompiled form and the reference the tests hold the C code to.
+    ``limit`` (at most ``iterations``) is the number of active-set changes this call allows; ``info`` = [ok,
+    active-set changes]; ok is 1 when the answer is finite and (with ``limit`` > 0) the active set stood (the C
+    code also requires every pivot of the input Hessians to be positive).
 
     With ``placeholder`` the body is zeros and ok = 0 (the step then runs HPIPM): the form compiled and patched
     by :func:`patch_lq` (generating the recursion's CasADi code only to replace it would cost compile time), so
@@ -58,8 +63,9 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
     Q, R, P = np.asarray(Q, float), np.asarray(R, float), np.asarray(P, float)
     nx, nw = Q.size, R.size
     ins = [ca.MX.sym("A", nx, nx * N), ca.MX.sym("B", nx, nw * N), ca.MX.sym("c", nx, N), ca.MX.sym("q", nx, N),
-           ca.MX.sym("r", nw, N), ca.MX.sym("lo", nw, N), ca.MX.sym("hi", nw, N), ca.MX.sym("seed", nw, N)]
-    names = (["A", "B", "c", "q", "r", "lo", "hi", "seed"], ["dX", "dU", "lam", "lam_u", "info"])
+           ca.MX.sym("r", nw, N), ca.MX.sym("lo", nw, N), ca.MX.sym("hi", nw, N), ca.MX.sym("seed", nw, N),
+           ca.MX.sym("limit")]
+    names = (["A", "B", "c", "q", "r", "lo", "hi", "seed", "limit"], ["dX", "dU", "lam", "lam_u", "info"])
     if placeholder:
         # ok = 0 (NaN for a NaN A: not > 0.5 either), an expression of A: CasADi folds a call whose outputs depend
         # on no non-constant argument (e.g. a zero seed), and the C body would then never be called
@@ -93,7 +99,8 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
     u = ca.mtimes(Ks, xs) + ks
     forward = ca.Function("mrctrl_lq_forward", [xs, As, Bs, cs, Ks, ks], [ca.mtimes(As, xs) + ca.mtimes(Bs, u) + cs, u])
 
-    A, B, c, q, r, lo, hi, seed = ins
+    A, B, c, q, r, lo, hi, seed, limit = ins
+    limit = ca.fmin(ca.fmax(ca.floor(limit), 0), iterations)
     Ak = [A[:, k * nx:(k + 1) * nx] for k in range(N)]
     Bk = [B[:, k * nw:(k + 1) * nw] for k in range(N)]
 
@@ -123,20 +130,21 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
     fix = ca.if_else(seed > 0.5, 1, ca.if_else(seed < -0.5, -1, 0))
     stood = ca.MX(0)
     changes = ca.MX(0)
-    for _ in range(int(iterations) + 1):
+    for it in range(int(iterations) + 1):
         dXm, dUm, lamm, lam_um = solve(fix)
         if iterations == 0:
             break
-        new = ca.if_else(fix > 0.5, lam_um >= 0, ca.if_else(fix < -0.5, -(lam_um <= 0),
-                                                            (dUm > hi) - (dUm < lo)))
+        allowed = it < limit  # a change after the limit: not ok
+        new = ca.if_else(fix > 0.5, lam_um >= -UPDATE_TOLERANCE, ca.if_else(
+            fix < -0.5, -(lam_um <= UPDATE_TOLERANCE), (dUm > hi + UPDATE_TOLERANCE) - (dUm < lo - UPDATE_TOLERANCE)))
         same = ca.sum1(ca.sum2(ca.fabs(new - fix))) == 0
         first = ca.logic_and(same, ca.logic_not(stood))
-        changes = changes + ca.logic_and(ca.logic_not(same), ca.logic_not(stood))
+        changes = changes + ca.logic_and(ca.logic_and(ca.logic_not(same), ca.logic_not(stood)), it <= limit)
         stood = ca.logic_or(stood, first)
-        fix = ca.if_else(stood, fix, new)
+        fix = ca.if_else(ca.logic_or(stood, ca.logic_not(allowed)), fix, new)
     finite = ca.fabs(ca.sum1(ca.vec(dXm)) + ca.sum1(ca.vec(dUm)) + ca.sum1(ca.vec(lamm)) + ca.sum1(ca.vec(lam_um))) \
         < ca.inf
-    ok = finite if iterations == 0 else ca.logic_and(finite, stood)
+    ok = finite if iterations == 0 else ca.if_else(limit > 0, ca.logic_and(finite, stood), finite)
     return ca.Function(LQ_FUNCTION_NAME, ins, [dXm, dUm, lamm, lam_um, ca.vertcat(ok, changes)], *names,
                        {"never_inline": True})
 

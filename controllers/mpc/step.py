@@ -103,8 +103,13 @@ last two are for comparisons (bench/bench_mpc.py) and tests."""
 _HPIPM_INF = 1e4  # bound magnitude standing for "unbounded" inside HPIPM (steps are O(1) in these units)
 ACTIVE_SET_ITERATIONS = 10
 """Active-set changes the Riccati active-set solver may make (:mod:`controllers.mpc.riccati`) before the step
-hands the QP to HPIPM: from the warm start's active set it takes 0 in tracking and 1-3 where rotor limits
-become active or inactive."""
+hands the QP to HPIPM: from the warm start's active set it takes 0 in tracking and 1-3 where rotor limits become
+active or inactive. Each change is one Riccati recursion (~0.04 ms at N = 20, 0.15 ms at N = 80). On the
+benchmarks' stress case (nearly every input of the plan at a bound) it answers 428 of 600 steps at N = 80
+within 10 changes; the others would need up to ~60, and allowing 30 answered 30 more steps but made the
+failing ones slower than HPIPM's robust attempt alone (median step 1.2 ms, HPIPM alone 12.4 ms)."""
+POLISH_ITERATIONS = 5
+"""Active-set changes allowed when polishing HPIPM's answer (started from the bounds HPIPM found: 0-2 changes)."""
 POLISH_MARGIN = 1e-6
 """An input within this of a bound (steps of u / u_max) in HPIPM's answer starts the polish with that bound fixed:
 an interior-point answer ends near, not at, a weakly active bound (up to 5e-6 of omega_max^2 off on the
@@ -677,8 +682,8 @@ class StructuredRTI:
 
         lq_in = [ca.MX.sym(f"lq_{i}", a.sparsity()) for i, a in enumerate(lq_args)]  # inside the HPIPM branch
 
-        def active_set(seed: ca.MX, data_: list[ca.MX], args_: list[ca.MX]) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX]:
-            dX_, dU_, lam_, lam_u_, info_ = lq_fn(*args_, seed)
+        def active_set(seed: ca.MX, data_: list[ca.MX], args_: list[ca.MX], limit: int) -> tuple[ca.MX, ...]:
+            dX_, dU_, lam_, lam_u_, info_ = lq_fn(*args_, seed, limit)
             z_ = ca.vertcat(ca.vec(dX_), ca.vec(dU_))[[int(i) for i in z_of]]
             lam_a_ = ca.vertcat(ca.vec(lam_), 0)[[int(i) for i in lam_of]]
             lam_x_ = ca.vertcat(ca.vec(lam_u_), 0)[[int(i) for i in lamx_of]]
@@ -686,20 +691,27 @@ class StructuredRTI:
             return z_, primal_, dual_, ca.logic_and(info_[0] > 0.5, certified(z_, primal_, dual_))
 
         passed = [ca.MX.sym("z", nv), ca.MX.sym("primal"), ca.MX.sym("dual")]
-        z1, primal1, dual1 = solvers[0](*a_in)
-        keep = ca.Function("mpc_step_qp_keep", passed + a_in, passed)
-        retry = ca.Function("mpc_step_qp_again", passed + a_in, solvers[1](*a_in))
-        # only evaluated when the fast solve is not certified (a Switch: one branch runs)
-        select = ca.Function.if_else("mpc_step_qp_select", keep, retry)
-        z2, primal2, dual2 = select(certified(z1, primal1, dual1), z1, primal1, dual1, *a_in)
-        second = 1 - certified(z1, primal1, dual1)
-        hpipm_out = [z2, primal2, dual2, second, 0]
-        if iterations:  # HPIPM's answer polished: the active set it found (bounds within 1e-6), exactly
-            seed_h = ca.reshape(((z2 >= a_in[5] - POLISH_MARGIN) - (z2 <= a_in[4] + POLISH_MARGIN))[
+
+        def polished(z_: ca.MX, primal_: ca.MX, dual_: ca.MX) -> tuple[list[ca.MX], ca.MX]:
+            """HPIPM's answer polished by the active-set solver from the bounds it found (within POLISH_MARGIN),
+            kept when certified: ([z, primal, dual, source], good)."""
+            if not iterations:
+                return [z_, primal_, dual_, ca.MX(0)], certified(z_, primal_, dual_)
+            seed = ca.reshape(((z_ >= a_in[5] - POLISH_MARGIN) - (z_ <= a_in[4] + POLISH_MARGIN))[
                 [u_of[k] + i for k in range(N) for i in range(nw)]], nw, N)
-            z3, primal3, dual3, ok3 = active_set(seed_h, a_in, lq_in)
-            hpipm_out = [ca.if_else(ok3, z3, z2), ca.if_else(ok3, primal3, primal2), ca.if_else(ok3, dual3, dual2),
-                         second, 2 * ok3]
+            zp, primal_p, dual_p, ok = active_set(seed, a_in, lq_in, min(POLISH_ITERATIONS, iterations))
+            out = [ca.if_else(ok, zp, z_), ca.if_else(ok, primal_p, primal_), ca.if_else(ok, dual_p, dual_), 2 * ok]
+            return out, ca.logic_or(ok, certified(z_, primal_, dual_))
+
+        first, good1 = polished(*solvers[0](*a_in))
+        second, _ = polished(*solvers[1](*a_in))
+        chosen = passed + [ca.MX.sym("source")]
+        keep = ca.Function("mpc_step_qp_keep", chosen + a_in + lq_in, chosen)
+        retry = ca.Function("mpc_step_qp_again", chosen + a_in + lq_in, second)
+        # the robust attempt only when the first one, polished or not, is not certified (a Switch: one branch runs)
+        z2, primal2, dual2, source2 = ca.Function.if_else("mpc_step_qp_select", keep, retry)(
+            good1, *first, *a_in, *lq_in)
+        hpipm_out = [z2, primal2, dual2, 1 - good1, source2]
         hpipm = ca.Function("mpc_step_qp_hpipm", passed + a_in + lq_in, hpipm_out)
         self.pieces = {"inputs": ins, "linearisation": lin, "linearisation_args": [Xw[0:N, :].T, Uw.T, wind, dist],
                        "qp": solvers[0], "qp_args": data, "lq_args": lq_args, "lq": lq_fn}
@@ -710,7 +722,7 @@ class StructuredRTI:
         # the first attempt: the active-set solver from the warm start's active set (the inputs of the previous
         # plan at a bound); its answer is the QP's minimiser when certified, HPIPM runs only when it is not
         seed_w = (hi_w <= 0) - (lo_w >= 0) if iterations else ca.MX.zeros(nw, N)
-        z_lq, primal_lq, dual_lq, use_lq = active_set(seed_w, data, lq_args)
+        z_lq, primal_lq, dual_lq, use_lq = active_set(seed_w, data, lq_args, iterations)
         self.pieces["lq_certificate"] = [primal_lq, dual_lq, use_lq]
         keep_lq = ca.Function("mpc_step_qp_lq", passed + a_in + lq_in, passed + [0, 1])
         # a Switch again: HPIPM (and its retry) are evaluated only when the active-set answer is not certified
