@@ -142,7 +142,7 @@ _RESULT_FIELDS: tuple[tuple[str, str, str | None, str], ...] = (
     ("status", "int", None, "a <prefix>_status"),
     ("fallback", "int", None, "a <prefix>_fallback: where the command came from"),
     ("iterations", "int", None, "QPs solved (SQP iterations); 0 when the state was refused"),
-    ("second_attempt", "int", None, "1 when the last QP needed HPIPM's robust second attempt"),
+    ("second_attempt", "int", None, "1 when the last QP ran HPIPM's robust mode"),
     ("riccati", "int", None,
      "1: the last QP was answered by the Riccati active-set solver; 2: HPIPM's answer, polished by it; 0: HPIPM's"),
 )

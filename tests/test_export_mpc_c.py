@@ -372,8 +372,12 @@ def test_header_manifest_and_bundled_hpipm(built):
     assert manifest["reference"]["sampled"] is True and len(manifest["reference"]["columns"]) == REFERENCE_COLUMNS
     assert manifest["controller"]["horizon"] == 20 and manifest["controller"]["period"] == PERIOD
     assert manifest["hpipm"]["hpipm_commit"] == HPIPM_COMMIT and manifest["hpipm"]["blasfeo_commit"] == BLASFEO_COMMIT
-    blocks = manifest["qp"]["hpipm_blocks_bytes"]  # the first ("speed") and the second ("robust") attempt
-    assert len(blocks) == 2 and manifest["qp"]["workspace_bytes"] == export.workspace_bytes > max(map(sum, blocks))
+    # one HPIPM call site (the "robust" mode, after the active-set solver); with a rate limit two ("speed", then
+    # "robust")
+    blocks = manifest["qp"]["hpipm_blocks_bytes"]
+    assert len(blocks) == 1 and manifest["qp"]["workspace_bytes"] == export.workspace_bytes > max(map(sum, blocks))
+    coupled = json.loads((built["rate_limit"].out_dir / MANIFEST_NAME).read_text())
+    assert len(coupled["qp"]["hpipm_blocks_bytes"]) == 2
     for rel, digest in manifest["files"].items():
         assert hashlib.sha256((export.out_dir / rel).read_bytes()).hexdigest() == digest, rel
     assert list(manifest["files"]) == sorted(manifest["files"]) and MANIFEST_NAME not in manifest["files"]

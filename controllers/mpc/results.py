@@ -31,8 +31,8 @@ not include HPIPM's return code; the status comes from a KKT certificate of the 
 same call (primal residual of the constraints and bounds; stationarity and complementarity with the solver's
 multipliers; tolerances :data:`controllers.mpc.step.CERTIFICATE_TOLERANCE`), after a second HPIPM attempt in
 "robust" mode when the first ("speed") is not certified. ``raw_status`` names the answer's source: ``"riccati
-active set: KKT certified"``, ``"hpipm: ..."``, ``"hpipm (robust mode, second attempt): ..."``, with ``" +
-active-set polish"`` when HPIPM's answer was polished. What each HPIPM return code becomes through it:
+active set: KKT certified"``, ``"hpipm: ..."``, ``"hpipm (robust mode): ..."``, with ``" + active-set polish"``
+when HPIPM's answer was polished. What each HPIPM return code becomes through it:
 
 =============================================== ============================================================
 HPIPM return code (``d_ocp_qp_ipm_get_status``) MPCStatus of the step (from the certificate)

@@ -32,10 +32,11 @@ One call per control step (``Function.buffer()``, the Function kept alive next t
    answer, with the multipliers of the shooting constraints and of the fixed bounds, passes the same **KKT
    certificate** as HPIPM's (primal residual; stationarity and complementarity) or is not used. With a tilt
    bound or a rate limit between stages it tries the QP without inequalities only. When that answer is not
-   certified: CasADi's ``hpipm`` conic (OCP structure N, nx, nu, ng) in its "speed" mode from mu0 = 1e-3
-   (:data:`HPIPM_FIRST`), its certificate and, only when that fails, a second solve in "robust" mode
-   (:data:`HPIPM_RETRY`; CasADi switches, so a branch not taken costs nothing), then HPIPM's answer
-   **polished** by the active-set solver from the bounds it found (an interior point ends near, not at, a
+   certified: CasADi's ``hpipm`` conic (OCP structure N, nx, nu, ng) in its "robust" mode (:data:`HPIPM_RETRY`)
+   when the active-set solver gave up (the QP is a hard one), else (a tilt bound or a rate limit between stages)
+   first in its "speed" mode from mu0 = 1e-3 (:data:`HPIPM_FIRST`), its certificate and, only when that fails,
+   in "robust" mode (CasADi switches, so a branch not taken costs nothing); HPIPM's answer **polished** by the
+   active-set solver from the bounds it found (an interior point ends near, not at, a
    weakly active bound: up to 5e-4 of omega_max^2 off on the active-bounds stress case), kept when certified;
    the status comes from the certificate (:mod:`controllers.mpc.results`), since HPIPM's return code is not an
    output of a compiled Function;
@@ -94,7 +95,7 @@ HPIPM_RETRY: tuple[str, float, int] = ("robust", 100.0, 50)
 """Mode, mu0 and iteration limit of the second attempt, run (inside the same compiled call, a CasADi
 switch) only when the first answer is not certified: the "speed" mode can stop at its minimum step length,
 or take long, when many constraints are active (a tilt bound, a rate limit, saturated rotors); "robust"
-converges there."""
+converges there. After the active-set solver gave up it is the only HPIPM attempt."""
 QP_PATHS: tuple[str, ...] = ("active-set", "hpipm+polish", "hpipm")
 """How the step solves its QP (:class:`StructuredRTI`'s ``qp_path``): ``"active-set"`` (the default) the Riccati
 active-set solver first, HPIPM (then polished by that solver) only when its answer is not certified;
@@ -713,6 +714,10 @@ class StructuredRTI:
             good1, *first, *a_in, *lq_in)
         hpipm_out = [z2, primal2, dual2, 1 - good1, source2]
         hpipm = ca.Function("mpc_step_qp_hpipm", passed + a_in + lq_in, hpipm_out)
+        # after the active-set solver gave up the QP is a hard one (many bounds changing): HPIPM's "speed" attempt
+        # then fails nearly always (the stress case: every such step at N = 20, all but 1 of 172 at N = 80), so
+        # the robust attempt runs directly
+        hpipm_hard = ca.Function("mpc_step_qp_hpipm_robust", passed + a_in + lq_in, [*second[:3], 1, second[3]])
         self.pieces = {"inputs": ins, "linearisation": lin, "linearisation_args": [Xw[0:N, :].T, Uw.T, wind, dist],
                        "qp": solvers[0], "qp_args": data, "lq_args": lq_args, "lq": lq_fn}
         if lq == "none" or self.qp_path == "hpipm+polish":
@@ -726,7 +731,8 @@ class StructuredRTI:
         self.pieces["lq_certificate"] = [primal_lq, dual_lq, use_lq]
         keep_lq = ca.Function("mpc_step_qp_lq", passed + a_in + lq_in, passed + [0, 1])
         # a Switch again: HPIPM (and its retry) are evaluated only when the active-set answer is not certified
-        z, primal, dual, second_, source = ca.Function.if_else("mpc_step_qp_solve", keep_lq, hpipm)(
+        z, primal, dual, second_, source = ca.Function.if_else(
+            "mpc_step_qp_solve", keep_lq, hpipm_hard if iterations else hpipm)(
             use_lq, z_lq, primal_lq, dual_lq, *data, *lq_args)
         return self._finish(ins, names, Xw, Uw, targets, u_ref, z, primal, dual, second_, source, x_of, u_of, w)
 
@@ -856,7 +862,7 @@ class StructuredRTI:
     def status_of(self, info: np.ndarray) -> tuple[MPCStatus, str]:
         """The status of one QP from the step's ``info`` output (table in :mod:`controllers.mpc.results`)."""
         primal, dual, _, finite, second, source = (float(v) for v in info)
-        hpipm = f"hpipm ({HPIPM_RETRY[0]} mode, second attempt)" if second > 0.5 else "hpipm"
+        hpipm = f"hpipm ({HPIPM_RETRY[0]} mode)" if second > 0.5 else "hpipm"
         attempt = ("riccati active set" if 0.5 < source < 1.5 else
                    f"{hpipm} + active-set polish" if source > 1.5 else hpipm)
         if finite < 0.5 or not (math.isfinite(primal) and math.isfinite(dual)):
