@@ -275,7 +275,8 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
     qp = compile_function(pieces["qp"], hpipm_flags(), backend.codegen_patch)  # patched as in the step
     lq = compile_function(pieces["lq"], hpipm_flags(), backend.codegen_patch)  # riccati.c, as in the step
     lq_data = [np.array(v, dtype=float).ravel(order="F") for v in ca.Function(
-        "bench_lq_data", pieces["inputs"], pieces["lq_args"])(*ins)] + [np.zeros(pieces["lq"].nnz_in(7))]
+        "bench_lq_data", pieces["inputs"], pieces["lq_args"])(*ins)] + [np.zeros(pieces["lq"].nnz_in(7)),
+                                                                         np.array([backend.active_set_iterations])]
     lin_time = buffered(lin, data[:4])
     qp_time = buffered(qp, data[4:])
     lq_time = buffered(lq, lq_data)
@@ -286,7 +287,7 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
             ("- model linearisation (mapped RK4 + Jacobians)", lin_time),
             ("- Riccati active-set solver (riccati.c; no bound active: one solve)", lq_time),
             ("- reference, targets, shift, QP data, certificate, full step, cost", call_time - lin_time - lq_time),
-            ("(not run when the active-set answer is certified: HPIPM solve + KKT certificate, first attempt)",
+            ("(not run when the active-set answer is certified: HPIPM solve in speed mode + KKT certificate)",
              qp_time)]
     lines = [f"Fast step at N = {horizon} ({backend.structure['n_variables']} QP variables, "
              f"{backend.structure['n_constraints']} equality rows): medians over a 4 s closed loop "
