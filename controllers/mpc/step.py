@@ -387,7 +387,7 @@ class StructuredRTI:
         self.acc_in = np.zeros((N + 1) * 3)
         self.X_out = np.zeros((N + 1) * nx)
         self.U_out = np.zeros(N * nu)
-        self.info_out = np.zeros(6)  # primal residual, dual residual, cost, finite, second attempt, LQ answer
+        self.info_out = np.zeros(6)  # primal residual, dual residual, cost, finite, robust mode ran, answer source
         self._keep_alive: list[Any] = []
         self.set_reference(reference)
 
@@ -447,11 +447,12 @@ class StructuredRTI:
         (n, normalised), ``plan_X`` (12 (N+1), node by node), ``plan_U`` (n N) [, ``refs`` (12 (N+1)),
         ``acc`` (3 (N+1)) when ``reference`` is None: the samples of a reference without a symbolic form];
         outputs ``X`` (12 (N+1)), ``U`` (n N) (the new plan) and ``info`` = [primal residual, dual residual,
-        cost, all finite, second attempt, LQ answer]. Written with MX matrix operations (loops in C, code size
-        independent of N) around the mapped SX linearisation; ``compile_model`` compiles that map on its own.
-        ``lq``: the QP without its inequalities first, by the Riccati recursion in CasADi (``"casadi"``) or as the
-        placeholder that :meth:`codegen_patch` replaces by ``riccati.c`` (``"placeholder"``; unpatched, HPIPM
-        answers every QP), or not at all (``"none"``: HPIPM for every QP, as before the recursion)."""
+        cost, all finite, robust mode ran, answer source (0 HPIPM, 1 active set, 2 polished)]. Written with MX
+        matrix operations (loops in C, code size independent of N) around the mapped SX linearisation;
+        ``compile_model`` compiles that map on its own. ``lq``: the Riccati active-set solver
+        (:mod:`controllers.mpc.riccati`) in CasADi (``"casadi"``) or as the placeholder that :meth:`codegen_patch`
+        replaces by ``riccati.c`` (``"placeholder"``; unpatched, HPIPM answers every QP), or not at all
+        (``"none"``: HPIPM for every QP, as before the active-set solver)."""
         if lq not in ("casadi", "placeholder", "none"):
             raise ValueError(f"lq must be 'casadi', 'placeholder' or 'none', got {lq!r}")
         ocp, cfg = self.ocp, self.ocp.config
@@ -728,9 +729,8 @@ class StructuredRTI:
         # plan at a bound); its answer is the QP's minimiser when certified, HPIPM runs only when it is not
         seed_w = (hi_w <= 0) - (lo_w >= 0) if iterations else ca.MX.zeros(nw, N)
         z_lq, primal_lq, dual_lq, use_lq = active_set(seed_w, data, lq_args, iterations)
-        self.pieces["lq_certificate"] = [primal_lq, dual_lq, use_lq]
         keep_lq = ca.Function("mpc_step_qp_lq", passed + a_in + lq_in, passed + [0, 1])
-        # a Switch again: HPIPM (and its retry) are evaluated only when the active-set answer is not certified
+        # a Switch again: HPIPM is evaluated only when the active-set answer is not certified
         z, primal, dual, second_, source = ca.Function.if_else(
             "mpc_step_qp_solve", keep_lq, hpipm_hard if iterations else hpipm)(
             use_lq, z_lq, primal_lq, dual_lq, *data, *lq_args)
@@ -739,9 +739,9 @@ class StructuredRTI:
     def _finish(self, ins: list[ca.MX], names: list[str], Xw: ca.MX, Uw: ca.MX, targets: ca.MX, u_ref: ca.MX,
                 z: ca.MX, primal: ca.MX, dual: ca.MX, second: ca.MX, source: ca.MX, x_of: list[int | None],
                 u_of: list[int], w: list[int]) -> ca.Function:
-        """Step 7 of :meth:`build_function`: the full step from the QP's answer ``z`` (``second``: HPIPM's second
-        attempt ran; ``source``: 0 HPIPM's answer, 1 the active-set solver's, 2 HPIPM's polished by it), its
-        cost and ``info``; the Function."""
+        """Step 7 of :meth:`build_function`: the full step from the QP's answer ``z`` (``second``: HPIPM's robust
+        mode ran; ``source``: 0 HPIPM's answer, 1 the active-set solver's, 2 HPIPM's polished by it), its cost and
+        ``info``; the Function."""
         ocp, N, nx, nu = self.ocp, self.N, self.nx, self.nu
         nv = int(z.numel())
         # ---------------------------------------------------------------- 7. the full step and its cost
