@@ -146,10 +146,7 @@ def run(solver: str, duration: float, horizon: int = HORIZON) -> dict[str, Any]:
         controller = NMPC(af, horizon=horizon, dt=DT, reference=reference, solver=name, control_period=PERIOD,
                           observer=True, **extra)
         if path:
-            backend = controller._backend
-            backend.qp_path = path
-            backend._functions.clear()
-            backend.set_reference(reference)
+            controller._backend.use_qp_path(path, reference)
     build = time.perf_counter() - t0
     sim = simulate(af, duration, x0=reference.initial_state(), controller=controller,
                    wind=parse_wind_spec(GUST, SEED))

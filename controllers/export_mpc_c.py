@@ -512,7 +512,7 @@ def _make(out_dir: Path, targets: list[str], cflags: str | None, jobs: int) -> s
 class CStepResult:
     """One step of the C controller (a :class:`~mrctrl.protocols.ControlOutput`): the command (n,)
     [rad^2/s^2], its :class:`MPCStatus` and :class:`FallbackSource`, the disturbance used (6,), the cost, QPs
-    solved, the certificate's residuals, whether HPIPM's second attempt ran, where the last QP's answer came from
+    solved, the certificate's residuals, whether HPIPM's robust mode ran, where the last QP's answer came from
     (``riccati``: 1 the Riccati active-set solver of :mod:`controllers.mpc.riccati`, 2 HPIPM's polished by it, 0
     HPIPM's), and the wall time of the ctypes call [s]."""
 

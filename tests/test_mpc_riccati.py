@@ -175,10 +175,7 @@ AF = {
 
 
 def _with_path(mpc: NMPC, path: str) -> NMPC:
-    backend = mpc._backend
-    backend.qp_path = path
-    backend._functions.clear()
-    backend.set_reference(mpc.reference)
+    mpc._backend.use_qp_path(path, mpc.reference)
     return mpc
 
 

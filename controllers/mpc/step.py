@@ -323,6 +323,12 @@ def patch_hpipm_persistent(source: str) -> str:
     return source[:start] + _HPIPM_KEEP + body + source[end:]
 
 
+def _checked_qp_path(qp_path: str) -> str:
+    if qp_path not in QP_PATHS:
+        raise ValueError(f"qp_path must be one of {', '.join(QP_PATHS)}, got {qp_path!r}")
+    return qp_path
+
+
 def _shifted_rows(flat: Any, width: int, shift: Any, rows: int, last: int) -> Any:
     """The (rows, width) matrix whose row k is row ``min(k + shift, last)`` of the node-by-node vector ``flat``
     (row r = ``flat[r width : (r + 1) width]``) for a symbolic integer ``shift`` >= 0: one gather with computed
@@ -357,9 +363,7 @@ class StructuredRTI:
 
     def __init__(self, ocp: TrackingOCP, target: TargetGenerator, reference: Any, qp_path: str = "active-set") -> None:
         cfg = ocp.config
-        if qp_path not in QP_PATHS:
-            raise ValueError(f"qp_path must be one of {', '.join(QP_PATHS)}, got {qp_path!r}")
-        self.qp_path = qp_path
+        self.qp_path = _checked_qp_path(qp_path)
         self.ocp = ocp
         self.target = target
         self.N, self.nx, self.nu = ocp.N, ocp.nx, ocp.nu
@@ -392,6 +396,13 @@ class StructuredRTI:
         self.set_reference(reference)
 
     # ------------------------------------------------------------------ building
+    def use_qp_path(self, qp_path: str, reference: Any) -> None:
+        """Solve the QP along ``qp_path`` (:data:`QP_PATHS`) from now on: the compiled steps are built (or loaded
+        from the cache) again, for ``reference``."""
+        self.qp_path = _checked_qp_path(qp_path)
+        self._functions.clear()
+        self.set_reference(reference)
+
     def set_reference(self, reference: Any) -> None:
         """Use the compiled step for ``reference`` (a built-in one inside the Function; any other one as
         samples passed in by the caller: :attr:`external_reference`)."""
@@ -632,7 +643,6 @@ class StructuredRTI:
                 uba_idx.append(at("HR", k - 1, w[i], N - 1))
             row += ngs[k]
         na = row
-        dyn_rows.append(na)
         pooled = ca.vertcat(*pool)
         order = np.lexsort((np.array(a_rows), np.array(a_cols)))  # column-major nonzero order
         spA = ca.Sparsity.triplet(na, nv, a_rows, a_cols)
