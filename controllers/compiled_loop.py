@@ -101,7 +101,7 @@ class SymbolicObserver:
         self.period = round(float(period), 9)
         self.step = observer._model.rk4_step(round(float(period), 9), observer.substeps, attitude="quaternion")
         cfg = observer.config
-        self._tau_f, self._tau_t, self._torque = cfg.force_time_constant, cfg.torque_time_constant, \
+        self._tau_f, self._tau_t, self._torque = observer.force_time_constant, observer.torque_time_constant, \
             cfg.estimate_torque
         self._mass = float(observer._mass)
         self._inertia = np.asarray(observer._inertia, dtype=float)
@@ -218,9 +218,13 @@ def build_law(controller: Any, name: str, key: tuple[Any, ...], wrench_law: Call
     ``key``: everything else the wrench law depends on (hashable): the Function is built once per process
     for a key, the allocator and the observer (whose settings are added to the key here)."""
     base = _defining_class(controller)
-    if "step" in vars(controller) or type(controller).step is not base.step:
+    if "step" in vars(controller) or type(controller).step is not base.step or \
+            getattr(type(controller), "_step", None) is not getattr(base, "_step", None):
         raise NotCompilable(f"{type(controller).__name__}.step is not {base.__name__}.step (a subclass or an "
                             "instance replaced it): the compiled law would not compute what it computes")
+    if getattr(controller, "predictor", None) is not None:
+        raise NotCompilable("the latency predictor (controllers.latency) runs in Python: it keeps the history of "
+                            "the commands sent, with its own zero-order-hold intervals")
     allocation = SymbolicAllocator(controller.allocator)
     observer = controller.observer
     if observer is not None and not isinstance(observer, DisturbanceObserver):

@@ -95,6 +95,7 @@ from .common import (
     default_allocator,
 )
 from .compiled_loop import all_finite, build_law
+from .latency import LatencyConfig, LatencyPredictor, make_predictor
 from .observer import DisturbanceObserver, ObserverConfig, make_observer
 from .targets import relieved_attitude
 
@@ -202,12 +203,16 @@ class GeometricController:
         mode: ``"auto"`` (full pose when the core's verdict says fully actuated), ``"full_pose"`` (needs rank 6)
             or ``"thrust_vectoring"``.
         authority_threshold: the actuation verdict's threshold (:func:`mrctrl.capability.capability`).
+        latency: a :class:`~controllers.latency.LatencyConfig` (or a ready predictor): the law acts on the
+            measured state predicted over the sensor latency and the computation delay
+            (:mod:`controllers.latency`); None: on the measurement as it is.
     """
 
     def __init__(self, airframe: Airframe, reference: Any = None, period: float = 0.01,
                  gains: GeometricGains | None = None, allocator: Allocator | None = None,
                  observer: DisturbanceObserver | ObserverConfig | bool | None = True, mode: str = "auto",
-                 authority_threshold: float | None = None) -> None:
+                 authority_threshold: float | None = None, latency: LatencyConfig | LatencyPredictor | None = None
+                 ) -> None:
         self.period, self.reference = check_controller_arguments(airframe, period, reference)
         self.airframe = airframe
         self.gains = GeometricGains() if gains is None else gains
@@ -224,6 +229,7 @@ class GeometricController:
         if not callable(getattr(self.allocator, "allocate", None)):
             raise InputError(f"allocator must have an allocate(wrench) method, got {type(self.allocator).__name__}")
         self.observer = make_observer(airframe, self.period, observer)
+        self.predictor = make_predictor(airframe, self.period, latency)
 
         self.hover_command = hover_trim(airframe).omega_squared.copy()
         self._inertia = airframe.inertia_matrix
@@ -235,10 +241,12 @@ class GeometricController:
         self._last_command: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Forget the previous command and the observer state."""
+        """Forget the previous command, the observer state and the predictor's command history."""
         self._last_command = None
         if self.observer is not None:
             self.observer.reset()
+        if self.predictor is not None:
+            self.predictor.reset()
 
     # ------------------------------------------------------------------------------------------ pieces
     def _desired_attitudes(self, f: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -248,6 +256,13 @@ class GeometricController:
     # ------------------------------------------------------------------------------------------ step
     def step(self, t: float, state: Any) -> GeometricOutput:
         """Rotor command at time ``t`` [s] for the measured ``state`` (13 quaternion or 12 Euler)."""
+        cpu = time.thread_time()
+        out = self._step(t, state)
+        if self.predictor is not None:
+            self.predictor.record(t, out.omega_squared, time.thread_time() - cpu)
+        return out
+
+    def _step(self, t: float, state: Any) -> GeometricOutput:
         start = time.perf_counter()
         arr = np.asarray(state, dtype=float).ravel()
         if arr.shape not in ((N_QUATERNION_STATES,), (N_EULER_STATES,)):
@@ -264,6 +279,9 @@ class GeometricController:
         d_hat = np.zeros(6)
         if self.observer is not None:
             d_hat = self.observer.update(t, x, self._last_command)
+        if self.predictor is not None:
+            x = self.predictor.predict(t, x, d_hat)
+            norm = float(np.linalg.norm(x[Q_QUAT]))
         R = quaternion_to_rotation(x[Q_QUAT] / norm)
         w = x[Q_RATES]
 

@@ -67,17 +67,23 @@ from .common import (
     default_allocator,
 )
 from .compiled_loop import all_finite, build_law, yaw_wrap
+from .latency import LatencyConfig, LatencyPredictor, make_predictor
 from .observer import DisturbanceObserver, ObserverConfig, make_observer
 from .targets import TargetGenerator
 
 
 @dataclass(frozen=True)
 class LQRWeights:
-    """Diagonal LQR weights.
+    """Diagonal LQR weights, in units that carry over between airframes (Bryson's rule: each weight is one over
+    the square of the acceptable value).
 
     State weights on squared errors: position [1/m^2], attitude [1/rad^2], velocity [s^2/m^2], rates
-    [s^2/rad^2]. Input weights on the scaled wrench: ``force`` on (F / (m g))^2 per axis, ``torque`` on
-    (tau / 1 N m)^2 per axis.
+    [s^2/rad^2]. Input weights on what the wrench does to the vehicle: ``force`` on the force per weight
+    (F / (m g))^2 per axis, ``torque`` on the angular acceleration it gives, (J^-1 tau)^2 [s^4/rad^2] per body
+    axis, so that the closed-loop attitude dynamics are the same on a 30 g quadrotor and an 8 kg octorotor
+    (a weight on torque in N m would make a small vehicle's torque free: its gains grow with (J_0 / J)^2).
+    The defaults reproduce the earlier torque weight of 40 / (N m)^2 on the paper's hexarotor to within 2.5 %
+    (40 J_xx^2 = 0.051, 40 J_zz^2 = 0.188).
     """
 
     position: Any = (40.0, 40.0, 60.0)
@@ -85,7 +91,7 @@ class LQRWeights:
     velocity: Any = (6.0, 6.0, 6.0)
     rates: Any = (1.0, 1.0, 1.0)
     force: Any = (40.0, 40.0, 40.0)
-    torque: Any = (40.0, 40.0, 40.0)
+    torque: Any = (0.05, 0.05, 0.2)
 
     def __post_init__(self) -> None:
         for name in ("position", "attitude", "velocity", "rates", "force", "torque"):
@@ -95,9 +101,16 @@ class LQRWeights:
         """Q (12, 12), diagonal."""
         return np.diag(np.array(self.position + self.attitude + self.velocity + self.rates))
 
-    def input_matrix(self, weight: float) -> np.ndarray:
-        """R (6, 6), diagonal, in physical wrench units for a vehicle of ``weight`` [N]."""
-        return np.diag(np.concatenate([np.array(self.force) / weight**2, np.array(self.torque)]))
+    def input_matrix(self, airframe: Airframe) -> np.ndarray:
+        """R (6, 6) on the physical wrench [N, N m] of ``airframe``: ``diag(force) / (m g)^2`` on the force and
+        ``J^-T diag(torque) J^-1`` on the torque."""
+        if not isinstance(airframe, Airframe):
+            raise InputError(f"input_matrix needs the Airframe (its weight and inertia), got {airframe!r}")
+        J_inv = np.linalg.inv(airframe.inertia_matrix)
+        R = np.zeros((6, 6))
+        R[0:3, 0:3] = np.diag(np.array(self.force) / airframe.weight**2)
+        R[3:6, 3:6] = J_inv.T @ np.diag(self.torque) @ J_inv
+        return 0.5 * (R + R.T)
 
 
 class LQRController:
@@ -114,6 +127,9 @@ class LQRController:
             (:attr:`mrctrl.capability.Capability.lateral_force`) the target asks at the reference attitude
             before it tilts toward the demand (:func:`controllers.targets.relieved_attitude`), > 0;
             ``math.inf`` never tilts.
+        latency: a :class:`~controllers.latency.LatencyConfig` (or a ready predictor): the law acts on the
+            measured state predicted over the sensor latency and the computation delay
+            (:mod:`controllers.latency`); None: on the measurement as it is.
 
     ``full_pose`` tells which law the verdict chose (module docstring).
     """
@@ -121,7 +137,8 @@ class LQRController:
     def __init__(self, airframe: Airframe, reference: Any = None, period: float = 0.01,
                  weights: LQRWeights | None = None, allocator: Allocator | None = None,
                  observer: DisturbanceObserver | ObserverConfig | bool | None = True,
-                 authority_threshold: float | None = None, lateral_force_share: float = 0.8) -> None:
+                 authority_threshold: float | None = None, lateral_force_share: float = 0.8,
+                 latency: LatencyConfig | LatencyPredictor | None = None) -> None:
         self.period, self.reference = check_controller_arguments(airframe, period, reference)
         share = lateral_force_share
         if isinstance(share, bool) or not isinstance(share, (int, float)) or not share > 0:
@@ -132,6 +149,7 @@ class LQRController:
             raise InputError(f"weights must be an LQRWeights, got {type(self.weights).__name__}")
         self.allocator = default_allocator(airframe) if allocator is None else allocator
         self.observer = make_observer(airframe, self.period, observer)
+        self.predictor = make_predictor(airframe, self.period, latency)
         cap = capability(airframe, authority_threshold)
         self.full_pose = cap.full_pose
 
@@ -145,7 +163,7 @@ class LQRController:
             B_w[:, 0:2] = 0.0  # no lateral body force: tilt to translate
         B_w[np.abs(B_w) < 1e-12 * max(1.0, np.abs(B_w).max())] = 0.0
         self.A, self.B = A, B_w
-        K, S, _ = control.lqr(A, B_w, self.weights.state_matrix(), self.weights.input_matrix(airframe.weight))
+        K, S, _ = control.lqr(A, B_w, self.weights.state_matrix(), self.weights.input_matrix(airframe))
         self.K = np.asarray(K)
         self.cost_to_go = np.asarray(S)
         self._w_hover = hover_wrench(airframe)
@@ -155,13 +173,22 @@ class LQRController:
         self._last_command: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Forget the previous command and the observer state."""
+        """Forget the previous command, the observer state and the predictor's command history."""
         self._last_command = None
         if self.observer is not None:
             self.observer.reset()
+        if self.predictor is not None:
+            self.predictor.reset()
 
     def step(self, t: float, state: Any) -> ControlOutput:
         """Rotor command at time ``t`` [s] for the measured ``state`` (13 quaternion or 12 Euler)."""
+        cpu = time.thread_time()
+        out = self._step(t, state)
+        if self.predictor is not None:
+            self.predictor.record(t, out.omega_squared, time.thread_time() - cpu)
+        return out
+
+    def _step(self, t: float, state: Any) -> ControlOutput:
         start = time.perf_counter()
         arr = np.asarray(state, dtype=float).ravel()
         if arr.shape not in ((N_QUATERNION_STATES,), (N_EULER_STATES,)):
@@ -174,6 +201,8 @@ class LQRController:
         d_hat = np.zeros(6)
         if self.observer is not None:
             d_hat = self.observer.update(t, arr, self._last_command)
+        if self.predictor is not None:
+            arr = self.predictor.predict(t, arr, d_hat)
         x = quaternion_state_to_euler_state(arr) if arr.size == N_QUATERNION_STATES else arr.copy()
         refs, acc = reference_states(self.reference, np.array([float(t)]))
         target, w_target = self._target.wrench_targets(refs, acc, d_hat)

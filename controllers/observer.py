@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from mrctrl.airframe import Airframe
+from mrctrl.capability import capability
 from mrctrl.codegen import compile_function
 from mrctrl.conventions import N_QUATERNION_STATES, Q_RATES, Q_VEL, euler_state_to_quaternion_state
 from mrctrl.errors import InputError
@@ -36,15 +37,18 @@ class ObserverConfig:
     """Settings of :class:`DisturbanceObserver`.
 
     Attributes
-        force_time_constant: response time of the force estimate [s].
-        torque_time_constant: response time of the torque estimate [s].
+        force_time_constant: response time of the force estimate [s]; None = from the airframe,
+            ``max(0.25 s, 4 tau_m)`` with tau_m the slower of its nominal motor time constants (an estimate
+            faster than the rotors can act would take the motor lag for a disturbance).
+        torque_time_constant: response time of the torque estimate [s]; None = ``max(0.5 s, 8 tau_m)``.
         estimate_torque: estimate the torque too (otherwise it stays 0).
         max_force: clamp of |F_hat| per axis [N]; None = the vehicle weight.
-        max_torque: clamp of |tau_hat| per axis [N m]; None = 2 N m.
+        max_torque: clamp of |tau_hat| per axis [N m]; None = the largest torque the rotors can give about
+            any body axis (:attr:`mrctrl.capability.Capability.max_torque_unconstrained`).
     """
 
-    force_time_constant: float = 0.25
-    torque_time_constant: float = 0.5
+    force_time_constant: float | None = None
+    torque_time_constant: float | None = None
     estimate_torque: bool = True
     max_force: float | None = None
     max_torque: float | None = None
@@ -52,8 +56,8 @@ class ObserverConfig:
     def __post_init__(self) -> None:
         for name in ("force_time_constant", "torque_time_constant"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"ObserverConfig.{name} must be > 0 s, got {v!r}")
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"ObserverConfig.{name} must be > 0 s or None (from the airframe), got {v!r}")
         for name in ("max_force", "max_torque"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -78,8 +82,15 @@ class DisturbanceObserver:
         self._model = build_model(airframe)
         self._mass = airframe.mass
         self._inertia = airframe.inertia_matrix
-        self._max_force = self.config.max_force if self.config.max_force is not None else airframe.weight
-        self._max_torque = self.config.max_torque if self.config.max_torque is not None else 2.0
+        cfg = self.config
+        tau_m = 0.0 if airframe.motor is None else airframe.motor.time_constant
+        self.force_time_constant = cfg.force_time_constant if cfg.force_time_constant is not None else \
+            max(0.25, 4.0 * tau_m)
+        self.torque_time_constant = cfg.torque_time_constant if cfg.torque_time_constant is not None else \
+            max(0.5, 8.0 * tau_m)
+        self._max_force = cfg.max_force if cfg.max_force is not None else airframe.weight
+        self._max_torque = cfg.max_torque if cfg.max_torque is not None else \
+            float(max(capability(airframe).max_torque_unconstrained.values()))
         self._steps: dict[float, _BufferedStep] = {}
         self._step(round(self.period, 9))  # build (and compile) the nominal step now, not inside the loop
         self.reset()
@@ -115,11 +126,11 @@ class DisturbanceObserver:
             return self.estimate
         x_pred = self._step(round(h, 9))(x_prev, u, self._estimate)
         cfg = self.config
-        gain_f = 1.0 - math.exp(-h / cfg.force_time_constant)
+        gain_f = 1.0 - math.exp(-h / self.force_time_constant)
         force = self._estimate[:3] + gain_f * self._mass * (x[Q_VEL] - x_pred[Q_VEL]) / h
         self._estimate[:3] = np.clip(force, -self._max_force, self._max_force)
         if cfg.estimate_torque:
-            gain_t = 1.0 - math.exp(-h / cfg.torque_time_constant)
+            gain_t = 1.0 - math.exp(-h / self.torque_time_constant)
             torque = self._estimate[3:] + gain_t * self._inertia @ (x[Q_RATES] - x_pred[Q_RATES]) / h
             self._estimate[3:] = np.clip(torque, -self._max_torque, self._max_torque)
         return self.estimate

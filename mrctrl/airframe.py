@@ -16,6 +16,7 @@ import numpy as np
 from .conventions import CCW, CW, GRAVITY, rad_s_to_rpm
 from .errors import AirframeError
 from .geometry import Layout, movement_matrix_from_geometry
+from .propulsion import MotorDynamics, RotorAerodynamics, estimated_rotor_radius, scaled_rotor_aerodynamics
 
 
 def is_real_number(value: Any) -> bool:
@@ -109,6 +110,14 @@ class Airframe:
         body_drag: linear aerodynamic drag coefficients of the body along X_B, Y_B, Z_B [N s/m];
             the drag force in B is -diag(body_drag) v_air, v_air the air-relative velocity in B.
         failed_rotors: 0-based indices of rotors that produce nothing (their speed bounds are zero).
+        motor: the nominal motor dynamics (:class:`mrctrl.propulsion.MotorDynamics`: rotor-speed time
+            constants [s], slew limit [rad/s^2]), or None when not known. The realistic plant flies them; the
+            controllers' filter bandwidths and latency predictor derive from them.
+        rotor_aerodynamics: the nominal rotor drag and axial inflow [kg/rad]
+            (:class:`mrctrl.propulsion.RotorAerodynamics`), or None: scaled from the thrust coefficient and the
+            rotor radius (:meth:`nominal_rotor_aerodynamics`).
+        rotor_radius: propeller radius [m], or None: estimated from the hub spacing
+            (:func:`mrctrl.propulsion.estimated_rotor_radius`).
         name: a label.
         layout: the paper parametrisation the rotors came from, if any (enables E_B(gamma)).
     """
@@ -123,6 +132,9 @@ class Airframe:
     omega_max: float = 600.0
     body_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)
     failed_rotors: tuple[int, ...] = ()
+    motor: MotorDynamics | None = None
+    rotor_aerodynamics: RotorAerodynamics | None = None
+    rotor_radius: float | None = None
     name: str = "custom"
     layout: Layout | None = field(default=None, compare=False)
 
@@ -192,6 +204,13 @@ class Airframe:
                 f"Airframe.failed_rotors must be 0-based indices in [0, {len(rotors) - 1}], got {bad}"
             )
         set_(self, "failed_rotors", failed)
+        if self.motor is not None and not isinstance(self.motor, MotorDynamics):
+            raise AirframeError(f"Airframe.motor must be a MotorDynamics or None, got {self.motor!r}")
+        if self.rotor_aerodynamics is not None and not isinstance(self.rotor_aerodynamics, RotorAerodynamics):
+            raise AirframeError(f"Airframe.rotor_aerodynamics must be a RotorAerodynamics or None, got "
+                                f"{self.rotor_aerodynamics!r}")
+        if self.rotor_radius is not None:
+            set_(self, "rotor_radius", _positive("Airframe.rotor_radius [m]", self.rotor_radius))
         if not isinstance(self.name, str) or not self.name:
             raise AirframeError(f"Airframe.name must be a non-empty string, got {self.name!r}")
 
@@ -248,6 +267,25 @@ class Airframe:
         return lo, hi
 
     @property
+    def arm_length(self) -> float:
+        """The layout's arm length [m], else the mean distance of the rotor hubs from the body Z axis."""
+        if self.layout is not None:
+            return float(self.layout.arm_length)
+        return float(np.mean(np.linalg.norm(self.positions[0:2], axis=0)))
+
+    @property
+    def propeller_radius(self) -> float:
+        """``rotor_radius`` [m], or its estimate from the hub spacing when not given."""
+        return self.rotor_radius if self.rotor_radius is not None else estimated_rotor_radius(self.positions)
+
+    def nominal_rotor_aerodynamics(self) -> RotorAerodynamics:
+        """``rotor_aerodynamics``, or when not given the coefficients scaled from the thrust coefficient and
+        :attr:`propeller_radius` (:func:`mrctrl.propulsion.scaled_rotor_aerodynamics`)."""
+        if self.rotor_aerodynamics is not None:
+            return self.rotor_aerodynamics
+        return scaled_rotor_aerodynamics(self.thrust_coefficient, self.propeller_radius)
+
+    @property
     def max_rpm(self) -> float:
         return float(rad_s_to_rpm(self.omega_max))
 
@@ -272,11 +310,22 @@ class Airframe:
         """A multi-line human-readable summary (rotors numbered 1..n)."""
         lines = [
             f"Airframe {self.name!r}: {self.n_rotors} rotors, mass {self.mass:.4g} kg, weight {self.weight:.4g} N",
-            f"  inertia diag [kg m^2]: {np.diag(self.inertia_matrix).round(6).tolist()}",
+            f"  inertia diag [kg m^2]: [{', '.join(f'{v:.4g}' for v in np.diag(self.inertia_matrix))}]",
             f"  b = {self.thrust_coefficient:.4g} N s^2, d = {self.drag_coefficient:.4g} N m s^2, "
             f"J_r = {self.rotor_inertia:.3g} kg m^2",
             f"  rotor speed limits: {rad_s_to_rpm(self.omega_min):.0f}..{self.max_rpm:.0f} rpm",
         ]
+        m = self.motor
+        if m is None:
+            lines.append("  motor dynamics: not given")
+        else:
+            lines.append(f"  motor time constants: {1e3 * m.time_constant_up:.4g} ms up, "
+                         f"{1e3 * m.time_constant_down:.4g} ms down"
+                         + ("" if m.slew_limit is None else f", slew limit {m.slew_limit:.4g} rad/s^2"))
+        aero = self.nominal_rotor_aerodynamics()
+        lines.append(f"  rotor drag k_d = {aero.rotor_drag:.4g} kg/rad, inflow k_z = {aero.inflow:.4g} kg/rad"
+                     + ("" if self.rotor_aerodynamics is not None else
+                        f" (scaled from b and rotor radius {1e3 * self.propeller_radius:.4g} mm)"))
         if self.layout is not None:
             lay = self.layout
             lines.append(f"  layout: l = {lay.arm_length} m, tilt {lay.tilt_deg} deg, scheme {lay.scheme}"

@@ -10,6 +10,13 @@ Two forms are accepted. A *layout* file follows the paper's parametrisation::
     rotor_inertia = 6e-5            # kg m^2
     omega_max = 544.5               # rad/s   (or max_rpm = 5200)
     body_drag = [0.25, 0.25, 0.35]  # N s/m
+    rotor_radius = 0.124            # m (optional; default: estimated from the hub spacing)
+    [motor]                         # optional: nominal motor dynamics (the realistic plant needs them)
+    time_constant_up = 0.03         # s
+    time_constant_down = 0.06       # s
+    [rotor_aerodynamics]            # optional: default scaled from b and the rotor radius
+    rotor_drag = 2.5e-4             # kg/rad
+    inflow = 4.5e-4                 # kg/rad
     [layout]
     chi_deg = [0, 180, 120, 300, 60, 240]
     arm_length = 0.275
@@ -24,7 +31,6 @@ drop a parameter).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -35,18 +41,16 @@ from .airframe import Airframe, Rotor, airframe_from_layout, is_real_number
 from .conventions import rad_s_to_rpm, rpm_to_rad_s
 from .errors import AirframeError
 from .geometry import Layout
+from .propulsion import MotorDynamics, RotorAerodynamics
 from .tomlfile import read_toml
 
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover
-    pass
-
 _SCALAR_KEYS = {"name", "mass", "inertia", "thrust_coefficient", "drag_coefficient", "rotor_inertia", "omega_min",
-                "omega_max", "body_drag", "failed_rotors"}
+                "omega_max", "body_drag", "failed_rotors", "rotor_radius"}
 _RPM_KEYS = {"min_rpm", "max_rpm"}
 _LAYOUT_KEYS = {"chi_deg", "arm_length", "spins", "tilt_deg", "scheme", "configuration", "tilt_signs"}
 _ROTOR_KEYS = {"position", "axis", "spin"}
+_TABLES: dict[str, type] = {"motor": MotorDynamics, "rotor_aerodynamics": RotorAerodynamics}
+"""Optional tables of nominal propulsion parameters (:mod:`mrctrl.propulsion`), by key."""
 AIRFRAME_SCHEMA = 1
 """Version of the airframe file format (the optional top-level ``schema`` key; files without it are version 1)."""
 
@@ -66,6 +70,12 @@ def airframe_to_dict(af: Airframe) -> dict[str, Any]:
         "body_drag": list(af.body_drag),
         "failed_rotors": list(af.failed_rotors),
     }
+    if af.rotor_radius is not None:
+        d["rotor_radius"] = af.rotor_radius
+    for key in _TABLES:
+        value = getattr(af, key)
+        if value is not None:
+            d[key] = {k: v for k, v in vars(value).items() if v is not None}
     if af.layout is not None:
         lay = af.layout
         d["layout"] = {"chi_deg": list(lay.chi_deg), "arm_length": lay.arm_length, "spins": list(lay.spins),
@@ -81,14 +91,29 @@ def airframe_from_dict(data: dict[str, Any], source: str = "airframe") -> Airfra
     """Build and validate an Airframe from a dict of the file format above."""
     if not isinstance(data, dict):
         raise AirframeError(f"{source}: expected a table, got {type(data).__name__}")
-    unknown = set(data) - _SCALAR_KEYS - _RPM_KEYS - {"layout", "rotors", "schema"}
+    structural = {"layout", "rotors", "schema", *_TABLES}
+    unknown = set(data) - _SCALAR_KEYS - _RPM_KEYS - structural
     if unknown:
         raise AirframeError(f"{source}: unknown key(s) {sorted(unknown)}; allowed: "
-                            f"{sorted(_SCALAR_KEYS | _RPM_KEYS | {'layout', 'rotors', 'schema'})}")
+                            f"{sorted(_SCALAR_KEYS | _RPM_KEYS | structural)}")
     if "schema" in data and (type(data["schema"]) is not int or data["schema"] != AIRFRAME_SCHEMA):
         raise AirframeError(f"{source}: schema must be {AIRFRAME_SCHEMA} (the airframe file format this mrctrl "
                             f"reads), got {data['schema']!r}")
     params = {k: v for k, v in data.items() if k in _SCALAR_KEYS}
+    for key, cls in _TABLES.items():
+        if key not in data:
+            continue
+        table = data[key]
+        if not isinstance(table, dict):
+            raise AirframeError(f"{source}: [{key}] must be a table, got {table!r}")
+        allowed = set(cls.__dataclass_fields__)
+        bad = sorted(set(table) - allowed)
+        if bad:
+            raise AirframeError(f"{source}: unknown [{key}] key(s) {bad}; allowed: {sorted(allowed)}")
+        try:
+            params[key] = cls(**table)
+        except ValueError as exc:
+            raise AirframeError(f"{source}: [{key}] {exc}") from exc
     if "name" in params and not isinstance(params["name"], str):
         raise AirframeError(f"{source}: name must be a string, got {params['name']!r}")
     for key, target in (("min_rpm", "omega_min"), ("max_rpm", "omega_max")):

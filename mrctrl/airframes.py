@@ -28,6 +28,22 @@ Default vehicle parameters (all presets share them unless overridden) and their 
 * rotor speed limits 0..5200 rpm: thrust-to-weight 2.2 for the flat Hexa X, a common design rule (~2).
 * body drag (0.25, 0.25, 0.35) N s/m: linear drag of the order identified for 2-3 kg multirotors
   (translational drag ~0.1 N s/m per kg); it is what wind acts through in the plant.
+* motor time constants 30 ms up / 60 ms down: the MRS UAV system's F550 hexarotor model (``f550.yaml``, 30 ms),
+  the up/down ratio 2 of the PX4/RotorS Gazebo motor model (12.5 / 25 ms).
+* rotor drag k_d = 2.5e-4 kg/rad and inflow k_z = 4.5e-4 kg/rad for the default propeller (RotorPy's rotor
+  model scaled to it and PX4's EKF2_MCOEF; blade-element momentum theory and the Gazebo motor model's
+  ``1 - v/25`` thrust law); an override of ``thrust_coefficient`` drops them, and the airframe then scales them
+  from the new b and the rotor radius (:mod:`mrctrl.propulsion`).
+
+Two fixed vehicles complete the zoo the controllers are tested on (:func:`zoo`):
+
+* ``micro_quad``: a 30 g Crazyflie 2.x-class quad X (RotorPy's ``crazyflie_params``: mass, inertia
+  diag(1.43e-5, 1.43e-5, 2.89e-5) kg m^2, arm 43 mm, b = 2.3e-8 N s^2, rotor drag 1.025e-6 and inflow
+  7.55e-7 kg/rad, 0..2500 rad/s; yaw-moment coefficient 7.8e-10 N m s^2; motor time constant 72 ms, Eschmann
+  et al. 2024, arXiv 2404.07837; 23 mm propellers; body drag 0.1 N s/m per kg, as the default's).
+* ``heavy_octo``: an 8 kg octorotor of the S1000 class (engineering: arm 0.52 m, 15-inch propellers,
+  b = 3.65e-5 N s^2 for a thrust-to-weight of 2 at 7000 rpm, d/b as the default's, inertia of eight 0.3 kg
+  motor arms and a 5.6 kg body, motor lag 50 ms up / 100 ms down, body drag 0.1 N s/m per kg).
 """
 
 from __future__ import annotations
@@ -42,6 +58,7 @@ from .airframe import Airframe, airframe_from_layout
 from .conventions import CCW, CW, GRAVITY, rpm_to_rad_s
 from .errors import UnknownPresetError
 from .geometry import Layout
+from .propulsion import MotorDynamics, RotorAerodynamics
 
 PAPER_HOVER_RPM: float = 3480.0
 """Table 2 of the paper: the rpm at which the default Hexa X hovers."""
@@ -53,6 +70,8 @@ ARM_LENGTH: float = 0.275
 INERTIA: tuple[float, float, float] = (0.0358, 0.0358, 0.0686)
 MAX_RPM: float = 5200.0
 BODY_DRAG: tuple[float, float, float] = (0.25, 0.25, 0.35)
+MOTOR: MotorDynamics = MotorDynamics(time_constant_up=0.030, time_constant_down=0.060)
+ROTOR_AERODYNAMICS: RotorAerodynamics = RotorAerodynamics(rotor_drag=2.5e-4, inflow=4.5e-4)
 DEFAULT_MASS: float = 6 * THRUST_COEFFICIENT * float(rpm_to_rad_s(PAPER_HOVER_RPM)) ** 2 / GRAVITY
 
 # (heading angle a [deg, clockwise from nose], spin) per motor number, PX4 / ArduPilot tables.
@@ -81,7 +100,7 @@ def _vehicle_params(**overrides: Any) -> dict[str, Any]:
                 raise AirframeError(f"{key} must be a number [rpm], got {value!r}")
             overrides[target] = float(rpm_to_rad_s(value))
     allowed = {"mass", "inertia", "thrust_coefficient", "drag_coefficient", "rotor_inertia", "omega_min",
-               "omega_max", "body_drag", "failed_rotors", "name"}
+               "omega_max", "body_drag", "failed_rotors", "name", "motor", "rotor_aerodynamics", "rotor_radius"}
     unknown = sorted(set(overrides) - allowed)
     if unknown:
         known = sorted(allowed | {"max_rpm", "min_rpm"})
@@ -95,6 +114,8 @@ def _vehicle_params(**overrides: Any) -> dict[str, Any]:
         omega_min=0.0,
         omega_max=float(rpm_to_rad_s(MAX_RPM)),
         body_drag=BODY_DRAG,
+        motor=MOTOR,
+        rotor_aerodynamics=None if "thrust_coefficient" in overrides else ROTOR_AERODYNAMICS,
     )
     params.update(overrides)
     return params
@@ -164,6 +185,31 @@ def default(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = 
     return hexa_x(tilt_deg, scheme, configuration, **kw)
 
 
+def micro_quad(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = "inward", **kw: Any) -> Airframe:
+    """A 30 g Crazyflie 2.x-class quad X with 72 ms motors (module docstring); keyword arguments override."""
+    params: dict[str, Any] = dict(
+        mass=0.03, inertia=np.diag([1.43e-5, 1.43e-5, 2.89e-5]), thrust_coefficient=2.3e-8,
+        drag_coefficient=7.8e-10, rotor_inertia=0.0, omega_min=0.0, omega_max=2500.0, body_drag=(0.003, 0.003, 0.003),
+        motor=MotorDynamics(time_constant_up=0.072, time_constant_down=0.072),
+        rotor_aerodynamics=RotorAerodynamics(rotor_drag=1.025e-6, inflow=7.55e-7), rotor_radius=0.023,
+        arm_length=0.043, name="micro_quad" if tilt_deg == 0 else f"micro_quad-{scheme}-{tilt_deg:g}deg")
+    params.update(kw)
+    return from_motor_table("quad_x", tilt_deg, scheme, configuration, **params)
+
+
+def heavy_octo(tilt_deg: float = 0.0, scheme: str = "radial", configuration: str = "inward", **kw: Any) -> Airframe:
+    """An 8 kg S1000-class Octo X (module docstring); keyword arguments override."""
+    b = 3.65e-5
+    params: dict[str, Any] = dict(
+        mass=8.0, inertia=np.diag([0.40, 0.40, 0.75]), thrust_coefficient=b,
+        drag_coefficient=b * DRAG_COEFFICIENT / THRUST_COEFFICIENT, rotor_inertia=3e-4, omega_min=0.0,
+        omega_max=float(rpm_to_rad_s(7000.0)), body_drag=(0.8, 0.8, 1.1),
+        motor=MotorDynamics(time_constant_up=0.050, time_constant_down=0.100), rotor_radius=0.19, arm_length=0.52,
+        name="heavy_octo" if tilt_deg == 0 else f"heavy_octo-{scheme}-{tilt_deg:g}deg")
+    params.update(kw)
+    return from_motor_table("octo_x", tilt_deg, scheme, configuration, **params)
+
+
 PRESETS: dict[str, Callable[..., Airframe]] = {
     "default": default,
     "hexa_x": hexa_x,
@@ -171,7 +217,23 @@ PRESETS: dict[str, Callable[..., Airframe]] = {
     "quad_x": quad_x,
     "quad_plus": quad_plus,
     "octo_x": octo_x,
+    "micro_quad": micro_quad,
+    "heavy_octo": heavy_octo,
 }
+
+
+def zoo() -> dict[str, Airframe]:
+    """The vehicles every controller is tested on with its airframe-derived defaults, by label: the 30 g
+    quadrotor with 72 ms motors, a 2 kg quad X, the paper's hexarotor flat, tangentially and radially tilted by
+    20 deg, and the 8 kg octorotor."""
+    return {
+        "micro_quad": micro_quad(),
+        "quad_x_2kg": quad_x(mass=2.0, name="quad_x_2kg"),
+        "hexa_flat": default(),
+        "hexa_tangential_20": default(20.0, "tangential"),
+        "hexa_radial_20": default(20.0, "radial"),
+        "heavy_octo": heavy_octo(),
+    }
 
 
 def get(name: str, **kw: Any) -> Airframe:

@@ -28,16 +28,22 @@ Effects (frames and signs of :mod:`mrctrl.conventions`: E Z-up, B FLU, PR = +1 f
       control step), ``latency`` [s] old, with white noise and a constant per-run bias (drawn from the seed) on
       position [m], attitude (a rotation vector in B [rad]), velocity [m/s] and body rates [rad/s].
 
+The ``realistic`` preset flies the **airframe's own** nominal motor dynamics and rotor aerodynamics
+(:class:`mrctrl.airframe.Airframe` ``motor`` and :meth:`~mrctrl.airframe.Airframe.nominal_rotor_aerodynamics`,
+scaled from the thrust coefficient and rotor size where the airframe gives none: :mod:`mrctrl.propulsion`), and
+its centre-of-gravity offsets are a fraction of the arm length, so that one preset fits a 30 g quadrotor and an
+8 kg octorotor. ``motors = "airframe"`` / ``aerodynamics = "airframe"`` in a plant file say the same;
+:meth:`PlantModel.for_airframe` resolves a plant for one vehicle (InputError when the airframe gives no motor
+time constant: it does not scale with size, see :mod:`mrctrl.propulsion`).
+
 Provenance of the ``realistic`` preset (see :data:`REALISTIC_PROVENANCE`; "engineering" marks a judgement,
-no primary source): motor lag 30 ms up / 60 ms down (MRS UAV simulator's F550 hexarotor model, ``f550.yaml``;
-the factor 2 between up and down from the PX4/RotorS Gazebo motor model, 12.5 / 25 ms); rotor drag
-k_d = 2.5e-4 kg/rad and inflow k_z = 4.5e-4 kg/rad (RotorPy's model; k_d scaled from RotorPy's vehicles and
-PX4's EKF2_MCOEF, k_z from blade-element momentum theory, 4.4e-4, and the Gazebo motor model's 1 - v/25 thrust
-law, 4.6e-4); dispersion mass 2 %, inertia 10 %, centre of gravity 5 mm (x, y) and 10 mm (z), b 5 %
-(Molchanov et al. 2019's thrust asymmetry, uniform +-10 %, sigma 5.8 %), d 10 % (engineering); sensors of a
-good onboard estimate (RTK-GNSS or vision, engineering between PX4 EKF2's GNSS defaults and motion capture):
-position 1 cm, attitude 5 mrad, velocity 3 cm/s, rates 0.015 rad/s (PX4 EKF2_GYR_NOISE) with a 0.005 rad/s bias,
-at 100 Hz (EKF2's 10 ms prediction period) and 10 ms latency.
+no primary source): dispersion mass 2 %, inertia 10 %, centre of gravity 1.8 % (x, y) and 3.6 % (z) of the arm
+length (5 / 5 / 10 mm on the default hexarotor's 0.275 m arms), b 5 % (Molchanov et al. 2019's thrust
+asymmetry, uniform +-10 %, sigma 5.8 %), d 10 % (engineering); sensors of a good onboard estimate (RTK-GNSS or
+vision, engineering between PX4 EKF2's GNSS defaults and motion capture): position 1 cm, attitude 5 mrad,
+velocity 3 cm/s, rates 0.015 rad/s (PX4 EKF2_GYR_NOISE) with a 0.005 rad/s bias, at 100 Hz (EKF2's 10 ms
+prediction period) and 10 ms latency. The default airframe's motor lag (30 / 60 ms) and rotor aerodynamics
+(2.5e-4 / 4.5e-4 kg/rad) and their sources are in :mod:`mrctrl.airframes`.
 """
 
 from __future__ import annotations
@@ -45,7 +51,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,12 +62,8 @@ from .airframe import Airframe
 from .conventions import GRAVITY, N_QUATERNION_STATES, quaternion_to_rotation
 from .errors import InputError
 from .geometry import movement_matrix_from_geometry
+from .propulsion import MotorDynamics, RotorAerodynamics
 from .tomlfile import read_toml
-
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover
-    pass
 
 _SQRT_EPS = 1e-3  # rad/s: the model's smoothing of sqrt(u) at a stopped rotor (mrctrl.model)
 
@@ -88,60 +89,18 @@ def _triple(owner: str, name: str, value: Any) -> tuple[float, float, float]:
 
 
 @dataclass(frozen=True)
-class MotorDynamics:
-    """First-order rotor-speed lag (module docstring). Time constants [s], 0 = the speed follows the command at
-    once; ``slew_limit`` [rad/s^2] on |d omega / dt| or None."""
-
-    time_constant_up: float = 0.0
-    time_constant_down: float = 0.0
-    slew_limit: float | None = None
-
-    def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        set_(self, "time_constant_up", _number("MotorDynamics", "time_constant_up [s]", self.time_constant_up))
-        set_(self, "time_constant_down",
-             _number("MotorDynamics", "time_constant_down [s]", self.time_constant_down))
-        set_(self, "slew_limit", _number("MotorDynamics", "slew_limit [rad/s^2]", self.slew_limit, allow_none=True,
-                                         strict=True))
-        if (self.time_constant_up == 0) != (self.time_constant_down == 0):
-            raise InputError("MotorDynamics: time_constant_up and time_constant_down must both be 0 (ideal motors) "
-                             f"or both > 0, got {self.time_constant_up!r} and {self.time_constant_down!r}")
-        if self.slew_limit is not None and self.time_constant_up == 0:
-            raise InputError("MotorDynamics.slew_limit needs motor dynamics (time constants > 0)")
-
-    @property
-    def ideal(self) -> bool:
-        """True when the rotor speed follows the command at once."""
-        return self.time_constant_up == 0
-
-
-@dataclass(frozen=True)
-class RotorAerodynamics:
-    """RotorPy's rotor drag ``k_d`` and axial-inflow coefficient ``k_z`` [kg/rad = N/((rad/s)(m/s))]."""
-
-    rotor_drag: float = 0.0
-    inflow: float = 0.0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "rotor_drag", _number("RotorAerodynamics", "rotor_drag [kg/rad]", self.rotor_drag))
-        object.__setattr__(self, "inflow", _number("RotorAerodynamics", "inflow [kg/rad]", self.inflow))
-
-    @property
-    def ideal(self) -> bool:
-        """True when both coefficients are zero."""
-        return self.rotor_drag == 0 and self.inflow == 0
-
-
-@dataclass(frozen=True)
 class Dispersion:
     """One-sigma parameter dispersion: relative for ``mass``, ``inertia`` (each principal inertia), ``thrust`` and
-    ``drag`` (each rotor's b_i, d_i); absolute [m] per axis for ``cog_offset``."""
+    ``drag`` (each rotor's b_i, d_i); per axis for the centre-of-gravity offset, absolute [m] in ``cog_offset``
+    plus ``cog_offset_relative`` times the airframe's arm length (:attr:`mrctrl.airframe.Airframe.arm_length`;
+    :meth:`PlantModel.for_airframe` adds the two)."""
 
     mass: float = 0.0
     inertia: float = 0.0
     cog_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     thrust: float = 0.0
     drag: float = 0.0
+    cog_offset_relative: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name in ("mass", "inertia", "thrust", "drag"):
@@ -150,11 +109,17 @@ class Dispersion:
                 raise InputError(f"Dispersion.{name} must be a relative sigma below 0.5, got {v!r}")
             object.__setattr__(self, name, v)
         object.__setattr__(self, "cog_offset", _triple("Dispersion", "cog_offset [m]", self.cog_offset))
+        object.__setattr__(self, "cog_offset_relative",
+                           _triple("Dispersion", "cog_offset_relative [arm lengths]", self.cog_offset_relative))
+        if max(self.cog_offset_relative) >= 0.5:
+            raise InputError(f"Dispersion.cog_offset_relative must be below 0.5 arm lengths, got "
+                             f"{self.cog_offset_relative!r}")
 
     @property
     def ideal(self) -> bool:
         """True when nothing is dispersed."""
-        return not any((self.mass, self.inertia, self.thrust, self.drag, *self.cog_offset))
+        return not any((self.mass, self.inertia, self.thrust, self.drag, *self.cog_offset,
+                        *self.cog_offset_relative))
 
 
 @dataclass(frozen=True)
@@ -190,11 +155,14 @@ class SensorModel:
 
 @dataclass(frozen=True)
 class PlantModel:
-    """The simulated vehicle's deviations from the controllers' model (module docstring)."""
+    """The simulated vehicle's deviations from the controllers' model (module docstring).
+
+    ``motors`` and ``aerodynamics`` None: the airframe's nominal values (:meth:`for_airframe` resolves them;
+    the plant of a run is always resolved)."""
 
     name: str = "ideal"
-    motors: MotorDynamics = field(default_factory=MotorDynamics)
-    aerodynamics: RotorAerodynamics = field(default_factory=RotorAerodynamics)
+    motors: MotorDynamics | None = field(default_factory=MotorDynamics)
+    aerodynamics: RotorAerodynamics | None = field(default_factory=RotorAerodynamics)
     dispersion: Dispersion = field(default_factory=Dispersion)
     sensors: SensorModel = field(default_factory=SensorModel)
 
@@ -203,18 +171,59 @@ class PlantModel:
             raise InputError(f"PlantModel.name must be a non-empty string, got {self.name!r}")
         for name, cls in (("motors", MotorDynamics), ("aerodynamics", RotorAerodynamics),
                           ("dispersion", Dispersion), ("sensors", SensorModel)):
-            if not isinstance(getattr(self, name), cls):
-                raise InputError(f"PlantModel.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if not isinstance(value, cls) and not (value is None and name in _FROM_AIRFRAME):
+                raise InputError(f"PlantModel.{name} must be a {cls.__name__}"
+                                 f"{' or None (the airframe' + chr(39) + 's)' if name in _FROM_AIRFRAME else ''}, "
+                                 f"got {value!r}")
+
+    @property
+    def resolved(self) -> bool:
+        """True when every value is concrete (no "the airframe's" placeholder)."""
+        return self.motors is not None and self.aerodynamics is not None
+
+    def _require_resolved(self, what: str) -> None:
+        if not self.resolved:
+            raise InputError(f"plant {self.name!r} takes motors/aerodynamics from the airframe; {what} needs "
+                             "plant.for_airframe(airframe) first")
 
     @property
     def ideal(self) -> bool:
         """True when the plant is the controllers' own model with perfect state knowledge."""
-        return self.motors.ideal and self.aerodynamics.ideal and self.dispersion.ideal and self.sensors.ideal
+        return self.model_ideal and self.sensors.ideal
 
     @property
     def model_ideal(self) -> bool:
-        """True when the dynamics are the paper's model (sensors may still be imperfect)."""
-        return self.motors.ideal and self.aerodynamics.ideal and self.dispersion.ideal
+        """True when the dynamics are the paper's model (sensors may still be imperfect); a plant that takes
+        motors or aerodynamics from the airframe is not (the airframes that have none are refused)."""
+        if not self.resolved:
+            return False
+        return self.motors.ideal and self.aerodynamics.ideal and self.dispersion.ideal  # type: ignore[union-attr]
+
+    def for_airframe(self, airframe: Airframe) -> PlantModel:
+        """This plant with the airframe's values filled in: ``motors`` / ``aerodynamics`` None become the
+        airframe's nominal ones (:attr:`Airframe.motor`, :meth:`Airframe.nominal_rotor_aerodynamics`), and the
+        relative centre-of-gravity offset is added to the absolute one in metres of the airframe's arm length.
+        InputError when the airframe gives no motor dynamics and this plant asks for them."""
+        motors, aero, disp = self.motors, self.aerodynamics, self.dispersion
+        if motors is None:
+            if airframe.motor is None:
+                raise InputError(
+                    f"plant {self.name!r} flies the airframe's motor dynamics, and airframe {airframe.name!r} gives "
+                    "none: add a [motor] table (time_constant_up, time_constant_down [s]) to the airframe file, or "
+                    "use a plant file with its own [motors]. A motor time constant does not scale with the "
+                    "vehicle's size (72 ms on a 30 g Crazyflie, 30 ms on a 2.5 kg F550: mrctrl.propulsion), so "
+                    "the plant does not guess one")
+            motors = airframe.motor
+        if aero is None:
+            aero = airframe.nominal_rotor_aerodynamics()
+        if any(disp.cog_offset_relative):
+            arm = airframe.arm_length
+            absolute = tuple(a + r * arm for a, r in zip(disp.cog_offset, disp.cog_offset_relative, strict=True))
+            disp = dataclasses.replace(disp, cog_offset=absolute, cog_offset_relative=(0.0, 0.0, 0.0))
+        if motors is self.motors and aero is self.aerodynamics and disp is self.dispersion:
+            return self
+        return dataclasses.replace(self, motors=motors, aerodynamics=aero, dispersion=disp)
 
     def replace(self, **changes: Any) -> PlantModel:
         """A validated copy with some fields changed."""
@@ -223,25 +232,32 @@ class PlantModel:
     def vehicle(self, airframe: Airframe, seed: int = 0) -> TrueVehicle:
         """The dispersed vehicle for ``airframe`` drawn from ``seed`` (the nominal one when nothing is
         dispersed)."""
-        return TrueVehicle.draw(airframe, self.dispersion, seed)
+        return TrueVehicle.draw(airframe, self.for_airframe(airframe).dispersion, seed)
 
     def to_dict(self) -> dict[str, Any]:
-        """The TOML/JSON form (:func:`plant_from_dict` inverts it)."""
-        return {"name": self.name, **{part: {f.name: getattr(getattr(self, part), f.name)
-                                             for f in dataclasses.fields(getattr(self, part))
-                                             if getattr(getattr(self, part), f.name) is not None}
-                                      for part in _PARTS}}
+        """The TOML/JSON form (:func:`plant_from_dict` inverts it): a table per part, or ``"airframe"`` for a
+        part taken from the airframe."""
+        out: dict[str, Any] = {"name": self.name}
+        for part in _PARTS:
+            value = getattr(self, part)
+            out[part] = AIRFRAME_VALUES if value is None else {
+                f.name: getattr(value, f.name) for f in dataclasses.fields(value) if getattr(value, f.name) is not None}
+        return out
 
 
 _PARTS: dict[str, type] = {"motors": MotorDynamics, "aerodynamics": RotorAerodynamics, "dispersion": Dispersion,
                            "sensors": SensorModel}
+_FROM_AIRFRAME = ("motors", "aerodynamics")
+AIRFRAME_VALUES = "airframe"
+"""The plant-file value of ``motors`` / ``aerodynamics`` that means the airframe's nominal values."""
 
 
 REALISTIC = PlantModel(
     name="realistic",
-    motors=MotorDynamics(time_constant_up=0.030, time_constant_down=0.060),
-    aerodynamics=RotorAerodynamics(rotor_drag=2.5e-4, inflow=4.5e-4),
-    dispersion=Dispersion(mass=0.02, inertia=0.10, cog_offset=(0.005, 0.005, 0.010), thrust=0.05, drag=0.10),
+    motors=None,
+    aerodynamics=None,
+    dispersion=Dispersion(mass=0.02, inertia=0.10, cog_offset_relative=(0.005 / 0.275, 0.005 / 0.275, 0.010 / 0.275),
+                          thrust=0.05, drag=0.10),
     sensors=SensorModel(position=0.01, attitude=0.005, velocity=0.03, rates=0.015, rates_bias=0.005, rate=100.0,
                         latency=0.010),
 )
@@ -250,15 +266,13 @@ PLANTS: dict[str, PlantModel] = {"ideal": PlantModel(), "realistic": REALISTIC}
 """The built-in plants by name."""
 
 REALISTIC_PROVENANCE: dict[str, str] = {
-    "motors.time_constant_up/down = 0.030/0.060 s": "MRS UAV system F550 model (f550.yaml, 30 ms); up/down ratio 2 "
-                                                    "of the PX4/RotorS Gazebo motor model (12.5/25 ms)",
-    "aerodynamics.rotor_drag = 2.5e-4 kg/rad": "RotorPy rotor-drag model (Folk et al. 2023); scaled from RotorPy's "
-                                                "vehicles and PX4 EKF2_MCOEF (0.15 1/s), ~0.2 1/s at hover",
-    "aerodynamics.inflow = 4.5e-4 kg/rad": "blade-element momentum theory 4.4e-4; Gazebo motor model thrust "
-                                           "(1 - v/25) 4.6e-4",
+    "motors = the airframe's": "Airframe.motor; the presets' values and sources in mrctrl.airframes (default "
+                               "30/60 ms: MRS UAV system F550 model, up/down ratio 2 of the PX4/RotorS Gazebo model)",
+    "aerodynamics = the airframe's": "Airframe.nominal_rotor_aerodynamics(): given, or k = c b / R from the thrust "
+                                     "coefficient and rotor radius (mrctrl.propulsion; RotorPy's rotor model)",
     "dispersion.mass = 2 %": "engineering (a battery swap changes a 2.5 kg vehicle by 1-3 %)",
     "dispersion.inertia = 10 %": "engineering (Molchanov et al. 2019 randomisation 10 %)",
-    "dispersion.cog_offset = 5, 5, 10 mm": "engineering",
+    "dispersion.cog_offset_relative = 1.8, 1.8, 3.6 % of the arm": "engineering (5, 5, 10 mm on a 0.275 m arm)",
     "dispersion.thrust = 5 %": "Molchanov et al. 2019 quad_sim: per-motor thrust uniform +-10 % (sigma 5.8 %)",
     "dispersion.drag = 10 %": "engineering",
     "sensors position/attitude/velocity = 0.01 m / 0.005 rad / 0.03 m/s": "engineering: an RTK-GNSS or vision "
@@ -290,8 +304,12 @@ def plant_from_dict(data: dict[str, Any], source: str = "plant") -> PlantModel:
     parts: dict[str, Any] = {}
     for part, cls in _PARTS.items():
         table = data.get(part, {})
+        if part in _FROM_AIRFRAME and table == AIRFRAME_VALUES:
+            parts[part] = None
+            continue
         if not isinstance(table, dict):
-            raise InputError(f"{source}: [{part}] must be a table, got {table!r}")
+            extra = f' or "{AIRFRAME_VALUES}" (the airframe\'s nominal values)' if part in _FROM_AIRFRAME else ""
+            raise InputError(f"{source}: [{part}] must be a table{extra}, got {table!r}")
         allowed = {f.name for f in dataclasses.fields(cls)}
         bad = sorted(set(table) - allowed)
         if bad:
@@ -485,7 +503,8 @@ def parameter_vector(vehicle: TrueVehicle, plant: PlantModel) -> np.ndarray:
     """The true vehicle and the plant's coefficients as the parameter vector of :func:`plant_dynamics`
     (one compiled Function serves every dispersed vehicle of the same rotor count and effects):
     [mass, inertia (9, column-major), positions (3n), axes (3n), spins (n), b (n), d (n), J_r, body drag (3),
-    k_d, k_z, tau_up, tau_down, slew_limit]."""
+    k_d, k_z, tau_up, tau_down, slew_limit]; ``plant`` resolved (:meth:`PlantModel.for_airframe`)."""
+    plant._require_resolved("parameter_vector")
     m, a = plant.motors, plant.aerodynamics
     return np.concatenate([
         [vehicle.mass], vehicle.inertia.T.ravel(), vehicle.positions.T.ravel(), vehicle.axes.T.ravel(),

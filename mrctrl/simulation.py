@@ -774,7 +774,7 @@ def simulate(
     if (controller is None) == (rpm_schedule is None):
         raise InputError("give exactly one of controller= or rpm_schedule=")
     n = airframe.n_rotors
-    plant_model = get_plant(plant)
+    plant_model = get_plant(plant).for_airframe(airframe)
     motors = not plant_model.motors.ideal
     duration, dt, steps = _check_duration(duration, dt, N_QUATERNION_STATES + 2 * n + 9)
     delay_model = parse_delay(delay)

@@ -28,7 +28,7 @@ RADIAL = airframes.default(tilt_deg=20)  # the paper's case: rank 6 but effectiv
 def test_gain_matches_an_independent_riccati_solution_and_is_stabilising(af):
     c = LQRController(af)
     Q = c.weights.state_matrix()
-    R = c.weights.input_matrix(af.weight)
+    R = c.weights.input_matrix(af)
     S = scipy.linalg.solve_continuous_are(c.A, c.B, Q, R)
     np.testing.assert_allclose(c.K, np.linalg.solve(R, c.B.T @ S), rtol=1e-6, atol=1e-8)
     assert np.all(np.linalg.eigvals(c.A - c.B @ c.K).real < 0)

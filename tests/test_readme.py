@@ -132,11 +132,11 @@ def _check_toml(lineno: int, body: str, folder: Path) -> None:
         from controllers.campaign import load_spec
 
         load_spec(path)
-    elif "plant" in data or "motor" in data or "aerodynamics" in data or "sensors" in data:
-        from mrctrl.plant import load_plant
-
-        load_plant(path)
-    else:
+    elif "mass" in data:  # an airframe (it may carry a [motor] table too)
         from mrctrl.airframe_io import load_airframe
 
         load_airframe(path)
+    else:
+        from mrctrl.plant import load_plant
+
+        load_plant(path)

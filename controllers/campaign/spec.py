@@ -14,6 +14,7 @@ seeds), minus the combinations an ``[[exclude]]`` table names. Keys (unknown key
     plants = ["ideal"]             # ideal, realistic or a plant .toml file (relative to the spec file)
     delays = ["none"]              # none, measured or seconds (default ["none"])
     observer = true                # the disturbance observer (default true)
+    latency_compensation = true    # predict over sensor latency and delay (controllers.latency; default true)
     lost_threshold = 1.0           # m: a larger position error ends the run as tracking_lost (default 1)
     [[airframes]]                  # default: one entry, the paper's Hexa X
     preset = "default"             # a preset name, or:  file = "my_hexa.toml" (relative to the spec file)
@@ -64,7 +65,8 @@ else:  # pragma: no cover
     pass
 
 SPEC_KEYS: tuple[str, ...] = ("name", "duration", "seeds", "trajectories", "gusts", "controllers", "plants",
-                              "delays", "observer", "lost_threshold", "airframes", "exclude")
+                              "delays", "observer", "latency_compensation", "lost_threshold", "airframes",
+                              "exclude")
 """The top-level keys of a campaign spec."""
 AIRFRAME_KEYS: tuple[str, ...] = ("preset", "file", "tilt", "scheme", "configuration", "label")
 """The keys of an ``[[airframes]]`` entry."""
@@ -181,6 +183,7 @@ class CampaignSpec:
     duration: float | None = None
     observer: bool = True
     lost_threshold: float = 1.0
+    latency_compensation: bool = True
     exclude: tuple[tuple[tuple[str, tuple[Any, ...]], ...], ...] = ()
     base_dir: Path = field(default=Path("."), compare=False)
 
@@ -203,7 +206,8 @@ class CampaignSpec:
             "name": self.name, "duration": self.duration, "seeds": list(self.seeds),
             "trajectories": list(self.trajectories), "gusts": list(self.gusts), "controllers": list(self.controllers),
             "plants": [p.to_dict() for p in self.plants], "delays": list(self.delays), "observer": self.observer,
-            "lost_threshold": self.lost_threshold, "airframes": [a.to_dict() for a in self.airframes],
+            "latency_compensation": self.latency_compensation, "lost_threshold": self.lost_threshold,
+            "airframes": [a.to_dict() for a in self.airframes],
             "exclude": [{k: list(v) for k, v in entry} for entry in self.exclude]})
 
     def _excluded(self, axes: dict[str, Any]) -> bool:
@@ -224,14 +228,15 @@ class CampaignSpec:
 
     def _run(self, index: int, axes: dict[str, Any], af: AirframeEntry, plant: PlantEntry) -> CampaignRun:
         identity = {**axes, "duration": self.duration, "observer": self.observer,
-                    "lost_threshold": self.lost_threshold}
+                    "lost_threshold": self.lost_threshold, "latency_compensation": self.latency_compensation}
         key = "run-" + sha256(identity)[:16]
         params = {**identity, "airframe_sha256": af.digest, "plant_sha256": plant.digest}
         ctrl, _, solver = axes["controller"].partition(":")
         scenario = TrackingScenario(trajectory=axes["trajectory"], gust=axes["gust"], seed=axes["seed"],
                                     controller=ctrl, solver=solver or "fast", airframe=af.airframe,
                                     duration=self.duration, observer=self.observer, plant=plant.plant,
-                                    delay=axes["delay"], lost_threshold=self.lost_threshold)
+                                    delay=axes["delay"], lost_threshold=self.lost_threshold,
+                                    latency_compensation=self.latency_compensation)
         argv = ["mrctrl", "track", "--trajectory", axes["trajectory"], "--gust", axes["gust"], "--seed",
                 str(axes["seed"]), "--controller", ctrl]
         if solver:
@@ -242,6 +247,8 @@ class CampaignSpec:
         argv += ["--plant", plant.spec, "--delay", axes["delay"]]
         if not self.observer:
             argv.append("--no-observer")
+        if not self.latency_compensation:
+            argv.append("--no-latency-compensation")
         if self.lost_threshold != 1.0:
             argv += ["--lost-threshold", f"{self.lost_threshold:g}"]
         argv += ["--quiet", "--out", key]
@@ -453,6 +460,9 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
     observer = data.get("observer", True)
     if not isinstance(observer, bool):
         raise _error(source, "observer", f"must be true or false, got {observer!r}")
+    compensate = data.get("latency_compensation", True)
+    if not isinstance(compensate, bool):
+        raise _error(source, "latency_compensation", f"must be true or false, got {compensate!r}")
     lost = data.get("lost_threshold", 1.0)
     if isinstance(lost, bool) or not isinstance(lost, (int, float)) or not math.isfinite(lost) or lost <= 0:
         raise _error(source, "lost_threshold", f"must be a distance in metres > 0, got {lost!r}")
@@ -491,6 +501,7 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
     exclude = _exclude(source, data.get("exclude", []), axis_values, normalise)
     spec = CampaignSpec(name=name, seeds=seeds, airframes=afs, plants=plants, delays=delays, controllers=controllers,
                         trajectories=trajectories, gusts=gusts, duration=duration, observer=observer,
+                        latency_compensation=compensate,
                         lost_threshold=float(lost), exclude=exclude, base_dir=base)
     if not spec.runs():
         raise _error(source, "exclude", "excludes every run of the campaign")

@@ -25,6 +25,7 @@ from mrctrl.validation import finite, positive
 from mrctrl.wind import parse_wind_spec
 
 from ..geometric import GeometricController
+from ..latency import LatencyConfig
 from ..lqr import LQRController
 from ..mpc.config import SOLVER_NAMES, MPCWeights
 from ..mpc.nmpc import NMPC
@@ -67,6 +68,9 @@ class TrackingScenario:
             below the reference's start.
         lost_threshold, degraded_fraction: the outcome rules (:class:`mrctrl.outcome.OutcomeRules`).
         authority_threshold: the actuation verdict's threshold (:func:`mrctrl.capability.capability`).
+        latency_compensation: the controller predicts the measured state over the plant's sensor latency and
+            the computation delay (:mod:`controllers.latency`; a fixed delay as configured, ``"measured"`` as
+            the controller's previous compute time); off when there is neither.
     """
 
     trajectory: str = "figure8"
@@ -92,6 +96,7 @@ class TrackingScenario:
     lost_threshold: float = 1.0
     degraded_fraction: float = 0.05
     authority_threshold: float | None = None
+    latency_compensation: bool = True
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES and self.trajectory != "figure-eight":
@@ -109,7 +114,10 @@ class TrackingScenario:
         set_ = object.__setattr__
         if self.authority_threshold is not None:
             set_(self, "authority_threshold", check_authority_threshold(self.authority_threshold))
-        set_(self, "plant", get_plant(self.plant))
+        try:
+            set_(self, "plant", get_plant(self.plant).for_airframe(self.airframe))  # the airframe's motors, aero
+        except InputError as exc:
+            raise InputError(f"TrackingScenario.plant: {exc}") from exc
         if self.sensor_noise is not None:
             set_(self, "sensor_noise", positive("TrackingScenario.sensor_noise", self.sensor_noise, allow_zero=True))
         set_(self, "delay", parse_delay(self.delay))
@@ -166,17 +174,27 @@ class TrackingScenario:
         d = self.reference().suggested_duration if self.duration is None else self.duration
         return round(d / self.plant_dt) * self.plant_dt
 
+    def latency(self) -> LatencyConfig | None:
+        """What the controller compensates (:attr:`latency_compensation`), or None."""
+        if not self.latency_compensation:
+            return None
+        delay = self.delay
+        computation = "measured" if delay.kind == "measured" else (delay.seconds if delay.kind == "fixed" else 0.0)
+        config = LatencyConfig(sensor_latency=self.effective_plant().sensors.latency, computation_delay=computation)
+        return config if config.active else None
+
     def _controller_for(self, airframe: Airframe, reference: Any) -> NMPC | LQRController | GeometricController:
         threshold = self.authority_threshold
+        latency = self.latency()
         if self.controller == "lqr":
             return LQRController(airframe, reference, period=self.lqr_period, observer=self.observer,
-                                 authority_threshold=threshold)
+                                 authority_threshold=threshold, latency=latency)
         if self.controller == "se3":
             return GeometricController(airframe, reference, period=self.lqr_period, observer=self.observer,
-                                       authority_threshold=threshold)
+                                       authority_threshold=threshold, latency=latency)
         return NMPC(airframe, horizon=self.horizon, dt=self.dt, reference=reference, solver=self.solver,
                     weights=self.weights, observer=self.observer, control_period=self.mpc_period,
-                    authority_threshold=threshold)
+                    authority_threshold=threshold, latency=latency)
 
     def build_controller(self, reference: Any) -> Any:
         """The controller of this scenario, tracking ``reference``: the one for the airframe, wrapped in a
@@ -220,4 +238,5 @@ def scenario_dict(s: TrackingScenario) -> dict[str, Any]:
         "delay": s.delay.describe(),
         "failures": [{"motor": ev.motor, "time": ev.time, "detection_delay": ev.detection_delay} for ev in s.failures],
         "ground": s.ground_height(), "lost_threshold": s.lost_threshold, "degraded_fraction": s.degraded_fraction,
+        "latency_compensation": s.latency_compensation,
     }

@@ -4,7 +4,8 @@ imports no numerical library. ``tests/test_cli_core.py`` checks each against the
 
 from __future__ import annotations
 
-PRESETS: tuple[str, ...] = ("default", "hexa_x", "hexa_plus", "quad_x", "quad_plus", "octo_x")
+PRESETS: tuple[str, ...] = ("default", "hexa_x", "hexa_plus", "quad_x", "quad_plus", "octo_x", "micro_quad",
+                            "heavy_octo")
 """mrctrl.airframes.PRESETS"""
 
 TRAJECTORIES: tuple[str, ...] = ("hover", "step", "circle", "figure8", "lateral")

@@ -3,8 +3,8 @@
     mrctrl track --trajectory figure8 --gust dryden:moderate --seed 1 --controller mpc [--solver fast]
                  [--airframe NAME|FILE.toml] [--tilt DEG] [--scheme radial|tangential] [--duration S]
                  [--plant ideal|realistic|FILE.toml] [--delay none|measured|SECONDS] [--fail-rotor N@T ...]
-                 [--detection-delay S] [--ground Z|none] [--lost-threshold M] [--no-observer] [--period S]
-                 [--sensor-noise SIGMA] [--quiet] [--overwrite] --out DIR
+                 [--detection-delay S] [--ground Z|none] [--lost-threshold M] [--no-observer]
+                 [--no-latency-compensation] [--period S] [--sensor-noise SIGMA] [--quiet] [--overwrite] --out DIR
 
 Writes the run folder ``DIR`` in one piece (files staged, ``manifest.json`` last): ``metrics.json`` (the
 outcome, position_rmse [m], attitude_rmse [rad], max_position_error [m], max_attitude_error [rad],
@@ -76,6 +76,9 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--period", type=float, default=None,
                    help="control period [s] (default 0.02 for mpc, 0.01 for lqr and se3)")
     p.add_argument("--no-observer", action="store_true", help="run without the disturbance observer")
+    p.add_argument("--no-latency-compensation", action="store_true",
+                   help="act on the measured state as it is (default: predicted over the plant's sensor latency and "
+                        "the delay, controllers.latency)")
     p.add_argument("--sensor-noise", type=float, default=None,
                    help="one standard deviation for every measured state group (position m, attitude rad, "
                         "velocity m/s, rates rad/s), seeded by --seed; replaces the plant's sensor noise")
@@ -112,6 +115,7 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
     return TrackingScenario(trajectory="figure8" if args.trajectory == "figure-eight" else args.trajectory,
                             gust=args.gust, seed=args.seed, controller=args.controller, solver=args.solver,
                             airframe=airframe, duration=args.duration, observer=not args.no_observer,
+                            latency_compensation=not args.no_latency_compensation,
                             sensor_noise=args.sensor_noise, authority_threshold=args.authority_threshold,
                             plant=args.plant, delay=args.delay, failures=failures,
                             ground=parse_ground(args.ground, "default"), lost_threshold=args.lost_threshold, **kw)
