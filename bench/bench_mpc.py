@@ -134,7 +134,8 @@ IDLE_SPEED_FRACTION: list[float | None] = [None]  # --idle-speed-fraction (None:
 def run(solver: str, duration: float, horizon: int = HORIZON) -> dict[str, Any]:
     """One closed loop. ``solver``: an NMPC solver, ``do-mpc``, or ``fast:hpipm`` / ``fast:hpipm+polish`` (the
     fast step with another QP path, :data:`controllers.mpc.step.QP_PATHS`: HPIPM alone is the step before the
-    Riccati active-set solver)."""
+    Riccati active-set solver); ``:motor`` after any NMPC solver (``fast:motor``, ``ipopt:motor``) predicts with
+    the airframe's motor lag (``MPCConfig.motor_model``: 18 states on the hexarotor)."""
     af = airframes.default()
     reference = FigureEight()
     t0 = time.perf_counter()
@@ -142,9 +143,11 @@ def run(solver: str, duration: float, horizon: int = HORIZON) -> dict[str, Any]:
     if solver == "do-mpc":
         controller: Any = DoMPCController(reference)
     else:
-        name, _, path = solver.partition(":")
+        name, *options = solver.split(":")
+        motor = "motor" in options  # the 18-state OCP: the airframe's motor lag in the model
+        path = next((o for o in options if o != "motor"), "")
         controller = NMPC(af, horizon=horizon, dt=DT, reference=reference, solver=name, control_period=PERIOD,
-                          observer=True, **extra)
+                          observer=True, motor_model=motor, **extra)
         if path:
             controller._backend.use_qp_path(path, reference)
     build = time.perf_counter() - t0

@@ -81,7 +81,7 @@ import numpy as np
 
 from mrctrl.airframe import Airframe
 from mrctrl.codegen import compiler
-from mrctrl.conventions import N_QUATERNION_STATES
+from mrctrl.conventions import N_EULER_STATES, N_QUATERNION_STATES
 from mrctrl.errors import InputError
 from mrctrl.model import build_model
 from mrctrl.output import write_bytes
@@ -327,11 +327,11 @@ def _rti_function(backend: StructuredRTI, reference: Any, name: str) -> tuple[ca
     reference), and the OCP structure of its QP."""
     f = backend.build_function(reference)
     structure = dict(backend.structure)
-    N, nx = backend.N, backend.nx
+    N = backend.N
     ins = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
     names = [f.name_in(i) for i in range(f.n_in())]
     if reference is not None:
-        ins += [ca.MX.sym("refs", nx * (N + 1)), ca.MX.sym("acc", 3 * (N + 1))]
+        ins += [ca.MX.sym("refs", N_EULER_STATES * (N + 1)), ca.MX.sym("acc", 3 * (N + 1))]
         names += ["refs", "acc"]
     outs = f.call(ins[:f.n_in()])
     return ca.Function(name, ins, outs, names, [f.name_out(i) for i in range(f.n_out())]), structure
@@ -428,6 +428,7 @@ class MPCExport:
         observer: whether the step updates the disturbance observer.
         u_min, u_max, hover_command: (n,) [rad^2/s^2] as in the C constants; ``omega_max_squared``.
         workspace_bytes: the static HPIPM workspace; ``check_steps``: rows of ``check/``.
+        n_states: model states per plan node (12 Euler; 12 + n with ``MPCConfig.motor_model``).
         controller: the Python :class:`~controllers.mpc.NMPC` the C code was generated from.
     """
 
@@ -450,6 +451,7 @@ class MPCExport:
     omega_max_squared: float = field(repr=False, default=1.0)
     workspace_bytes: int = 0
     check_steps: int = 0
+    n_states: int = 12
     format_version: int = EXPORT_FORMAT_VERSION
     controller: NMPC | None = field(default=None, repr=False, compare=False)
 
@@ -630,9 +632,10 @@ class CompiledMPC:
         return self._wrap(start)
 
     def plan(self) -> tuple[float, np.ndarray, np.ndarray] | None:
-        """The last usable plan: (t0 [s], states (N+1, 12), inputs omega^2 (N, n) [rad^2/s^2]) or None."""
+        """The last usable plan: (t0 [s], model states (N+1, nx: 12 Euler, then the motor states of a motor
+        model), inputs omega^2 (N, n) [rad^2/s^2]) or None."""
         N, n = self.export.horizon, self.export.n_rotors
-        t0, X, U = np.zeros(1), np.zeros((N + 1, 12)), np.zeros((N, n))
+        t0, X, U = np.zeros(1), np.zeros((N + 1, self.export.n_states)), np.zeros((N, n))
         if not self._plan(self._ptr(t0), self._ptr(X), self._ptr(U)):
             return None
         return float(t0[0]), X, U
@@ -661,8 +664,8 @@ def _observer_settings(mpc: NMPC) -> dict[str, Any]:
         raise InputError(f"the NMPC's observer must be a controllers.observer.DisturbanceObserver to be exported, "
                          f"got {type(obs).__name__}")
     cfg = obs.config
-    return {"observer": 1, "mass": float(obs.airframe.mass), "tau_force": cfg.force_time_constant,
-            "tau_torque": cfg.torque_time_constant, "estimate_torque": int(bool(cfg.estimate_torque)),
+    return {"observer": 1, "mass": float(obs.airframe.mass), "tau_force": obs.force_time_constant,
+            "tau_torque": obs.torque_time_constant, "estimate_torque": int(bool(cfg.estimate_torque)),
             # the clamps the Python observer uses (its defaults resolved at construction)
             "max_force": float(obs._max_force), "max_torque": float(obs._max_torque),
             "inertia": np.asarray(obs.airframe.inertia_matrix, dtype=float), "substeps": int(obs.substeps)}
@@ -693,6 +696,9 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
     """
     if not isinstance(mpc, NMPC):
         raise InputError(f"mpc must be a controllers.mpc.NMPC, got {type(mpc).__name__}")
+    if mpc.predictor is not None:
+        raise InputError("the NMPC has a latency predictor (controllers.latency), which the C export does not carry "
+                         "yet: export an NMPC built with latency=None and predict in the flight code's estimator")
     if not isinstance(prefix, str) or not _PREFIX_RE.fullmatch(prefix) or prefix.startswith(("casadi", "hpipm",
                                                                                                 "blasfeo", "d_")):
         raise InputError(f"prefix must be a lower-case C identifier of 1-40 characters (letters, digits, _), not "
@@ -767,12 +773,13 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
                      f"{'none' if cfg.max_tilt_deg is None else f'{cfg.max_tilt_deg:g} deg'}; "
                      f"{cfg.iteration_limit} QP(s) per step")
     static_bytes = (8 * (rti.sz_w() + rti.sz_iw() + observer.sz_w() + observer.sz_iw()) + workspace
-                    + 8 * ((N + 1) * 12 * 5 + N * n * 4 + 3 * (N + 1)))
+                    + 8 * ((N + 1) * ocp.nx * 3 + (N + 1) * N_EULER_STATES * 2 + N * n * 4 + 3 * (N + 1)))
     result_fields = "\n".join(
         f"    {ctype} {name}{'' if length is None else '[' + (str(n) if length == 'n' else length) + ']'};"
         f"  /* {comment.replace('<prefix>', prefix)} */" for name, ctype, length, comment in _RESULT_FIELDS)
     values = {
         "prefix": prefix, "PREFIX": prefix.upper(), "n": n, "format_version": EXPORT_FORMAT_VERSION,
+        "n_motor": ocp.n_motor, "nx_model": ocp.nx, "motor_tau": _c_number(ocp.motor_time_constant or 1.0),
         "airframe": _c_text(af.name), "failed_note": failed_note, "horizon": N, "dt": _c_number(cfg.dt),
         "period": _c_number(cfg.period), "reference_note": _c_text(reference_note), "reference_doc": reference_doc,
         "observer_note": "on" if obs["observer"] else "off", "casadi_version": ca.__version__,
@@ -820,6 +827,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
             target.unlink()
     manifest = {
         "schema": SCHEMA, "format_version": EXPORT_FORMAT_VERSION, "airframe": af.name, "n_rotors": n,
+        "n_states": ocp.nx, "motor_model": bool(ocp.n_motor),
         "failed_rotors": list(af.failed_rotors), "prefix": prefix,
         "controller": {"solver": "fast", "horizon": N, "dt": cfg.dt, "period": cfg.period, "substeps": cfg.substeps,
                        "weights": {"position": list(w.position), "attitude": list(w.attitude),
@@ -851,7 +859,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
                      airframe_name=af.name, n_rotors=n, failed_rotors=tuple(af.failed_rotors), horizon=N, dt=cfg.dt,
                      period=cfg.period, sampled_reference=sampled, reference=describe, observer=bool(obs["observer"]),
                      u_min=lower, u_max=upper, hover_command=hover_command, omega_max_squared=u_scale,
-                     workspace_bytes=workspace, check_steps=check_info["steps"], controller=mpc)
+                     workspace_bytes=workspace, check_steps=check_info["steps"], n_states=ocp.nx, controller=mpc)
 
 
 __all__ = ["export_mpc_c", "MPCExport", "CompiledMPC", "CStepResult", "hpipm_bundle", "hpipm_workspace_bytes",

@@ -120,8 +120,9 @@ ${prefix}_status ${prefix}_solve(double t, const double state[13], const double 
 /* Forget the plan, the last command and the observer (a fresh start). */
 void ${prefix}_reset(void);
 
-/* The last usable plan: returns 1 and fills t0 [s] (the time of its first node), X ((N+1) x 12 Euler states,
- * node by node) and U (N x n inputs omega^2 [rad^2/s^2]) - each may be NULL - or returns 0 when there is none. */
+/* The last usable plan: returns 1 and fills t0 [s] (the time of its first node), X ((N+1) x $nx_model model
+ * states, node by node: 12 Euler states, then with a motor model the n rotors' omega^2 / omega_max^2) and U
+ * (N x n inputs omega^2 [rad^2/s^2]) - each may be NULL - or returns 0 when there is none. */
 int ${prefix}_plan(double *t0, double *X, double *U);
 
 /* The observer's current disturbance estimate (6 numbers, zero without an observer). */
@@ -162,6 +163,10 @@ $banner
 #define NQ 13
 #define NN $horizon
 #define NXP (NX * (NN + 1))
+#define NM $n_motor            /* motor states (MPCConfig.motor_model): the rotors' omega^2 / omega_max^2 */
+#define NXM (NX + NM)
+#define NXMP (NXM * (NN + 1))
+#define MOTOR_TAU $motor_tau   /* the model's lag [s] (the mean of the airframe's up and down constants) */
 #define NUP (NU * NN)
 #define U_SCALE $u_scale
 #define DT $dt
@@ -218,7 +223,7 @@ size_t ${prefix}_workspace_peak(void) { return s_arena_peak; }
 static struct {
     int has_plan;
     double plan_t0;
-    double plan_X[NXP];   /* Euler states, node by node */
+    double plan_X[NXMP];  /* model states, node by node */
     double plan_U[NUP];   /* inputs / omega_max^2, clipped to LOWER_N..UPPER_N */
     int has_command;
     double command[NU];   /* the last applied command [rad^2/s^2] */
@@ -226,7 +231,12 @@ static struct {
     int obs_has_prev;
     double obs_t;
     double obs_x[NQ];
+    int has_motor;        /* the motor estimate (NMPC.motor_estimate): z at motor_t, then motor_cmd from it */
+    double motor_t;
+    double motor_z[NU];
+    double motor_cmd[NU];
 } s;  /* zero = the reset state */
+static double s_motor_now[NU];  /* this step's motor estimate */
 
 /* the generated functions' static work vectors and arguments (+1: C has no empty arrays) */
 static const casadi_real *s_arg[${prefix}_rti_SZ_ARG + 1];
@@ -237,9 +247,9 @@ static const casadi_real *s_obs_arg[${prefix}_observer_SZ_ARG + 1];
 static casadi_real *s_obs_res[${prefix}_observer_SZ_RES + 1];
 static casadi_int s_obs_iw[${prefix}_observer_SZ_IW + 1];
 static casadi_real s_obs_w[${prefix}_observer_SZ_W + 1];
-static casadi_real in_sc[5], in_x[NQ], in_d[6], in_wind[3], in_uprev[NU], in_X[NXP], in_U[NUP];
+static casadi_real in_sc[5], in_x[NQ + NM], in_d[6], in_wind[3], in_uprev[NU], in_X[NXMP], in_U[NUP];
 static casadi_real in_refs[NXP], in_acc[3 * (NN + 1)];
-static casadi_real out_X[NXP], out_U[NUP], out_info[6];
+static casadi_real out_X[NXMP], out_U[NUP], out_info[6];
 
 static double clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }  /* NaN stays */
 
@@ -294,6 +304,14 @@ static void observer_update(double t, const double x[NQ]) {
     }
 }
 
+/* ------------------------------------------------------------------ the motor estimate (NMPC.motor_estimate) */
+static void motor_estimate(double t) {
+    int i;
+    double decay = s.has_motor ? exp(-fmax(t - s.motor_t, 0.0) / MOTOR_TAU) : 0.0;
+    for (i = 0; i < NU; ++i)
+        s_motor_now[i] = s.has_motor ? s.motor_cmd[i] + (s.motor_z[i] - s.motor_cmd[i]) * decay : HOVER_N[i];
+}
+
 /* ------------------------------------------------------------------ the step (NMPC._solve) */
 static ${prefix}_status status_of(const double *info) {
     double primal = info[0], dual = info[1], finite = info[3];
@@ -312,6 +330,14 @@ static ${prefix}_status finish(${prefix}_result *r, const double *u_n, ${prefix}
         s.command[i] = u;
     }
     s.has_command = 1;
+    if (NM) {  /* the rotors now follow this command from the estimate of this step */
+        for (i = 0; i < NU; ++i) {
+            s.motor_z[i] = s_motor_now[i];
+            s.motor_cmd[i] = s.command[i] / U_SCALE;
+        }
+        s.motor_t = r->t;
+        s.has_motor = 1;
+    }
     r->status = (int) status;
     r->fallback = fallback;
     return status;
@@ -344,6 +370,7 @@ static ${prefix}_status solve(double t, const double *state, const double *refer
     r->second_attempt = 0;
     r->riccati = 0;
     for (i = 0; i < 6; ++i) r->disturbance[i] = d[i];
+    if (NM && isfinite(t)) motor_estimate(t);
     if (state == NULL || !isfinite(t) || !all_finite(state, NQ)) return fail(r, t, ${PREFIX}_INVALID_STATE);
     qn = sqrt(state[3] * state[3] + state[4] * state[4] + state[5] * state[5] + state[6] * state[6]);
     if (qn < 1e-6) return fail(r, t, ${PREFIX}_INVALID_STATE);
@@ -372,6 +399,7 @@ static ${prefix}_status solve(double t, const double *state, const double *refer
     }
     in_sc[4] = 1.0;  /* a quaternion measurement */
     for (i = 0; i < NQ; ++i) in_x[i] = state[i];
+    for (i = 0; i < NM; ++i) in_x[NQ + i] = s_motor_now[i];  /* the compiled step takes it after the state */
     for (i = 0; i < 3; ++i) in_wind[i] = ${PREFIX}_WIND[i];
     s_arg[0] = in_sc; s_arg[1] = in_x; s_arg[2] = in_d; s_arg[3] = in_wind; s_arg[4] = in_uprev;
     s_arg[5] = in_X; s_arg[6] = in_U; s_arg[7] = in_refs; s_arg[8] = in_acc;
@@ -403,7 +431,7 @@ static ${prefix}_status solve(double t, const double *state, const double *refer
     r->riccati = (int) (out_info[5] + 0.5);
     if (s_arena_exhausted) return fail(r, t, ${PREFIX}_SOLVER_FAILED);
     if (status != ${PREFIX}_SUCCESS) return fail(r, t, status);
-    if (!all_finite(out_X, NXP) || !all_finite(out_U, NUP)) return fail(r, t, ${PREFIX}_SOLVER_FAILED);
+    if (!all_finite(out_X, NXMP) || !all_finite(out_U, NUP)) return fail(r, t, ${PREFIX}_SOLVER_FAILED);
     for (k = 0; k < NN; ++k) {
         for (i = 0; i < NU; ++i) s.plan_U[NU * k + i] = clip(out_U[NU * k + i], LOWER_N[i], UPPER_N[i]);
     }

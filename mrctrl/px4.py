@@ -43,8 +43,11 @@ QGroundControl ``.params`` files
     What PX4 does not hold is written into ``#`` comment lines ``# mrctrl.KEY = JSON`` (schema
     :data:`SCHEMA_VERSION`): ``schema``, ``version`` (mrctrl's), ``name``, ``mass`` [kg], ``inertia``
     (3x3 [kg m^2], B frame FLU), ``omega_max`` and ``omega_min`` [rad/s], ``rotor_inertia`` [kg m^2],
-    ``body_drag`` [N s/m, FLU axes], ``failed_rotors`` (0-based). :func:`airframe_from_px4` reads them back,
-    so export followed by import without options reproduces the airframe (E_B to ~1e-15 relative).
+    ``body_drag`` [N s/m, FLU axes], ``failed_rotors`` (0-based), and the nominal propulsion
+    (:mod:`mrctrl.propulsion`) ``motor`` (time constants [s], slew limit [rad/s^2]), ``rotor_aerodynamics``
+    [kg/rad] and ``rotor_radius`` [m], each null when the airframe does not give it. :func:`airframe_from_px4`
+    reads them back, so export followed by import without options reproduces the airframe (E_B to ~1e-15
+    relative).
 
 Sources (PX4/PX4-Autopilot on GitHub)
     * ``src/modules/control_allocator/VehicleActuatorEffectiveness/ActuatorEffectivenessRotors.cpp``
@@ -56,7 +59,9 @@ Sources (PX4/PX4-Autopilot on GitHub)
       PX4's default geometries (motor 1 of Hexa X at PY = +0.5 with KM = -0.05, i.e. right and CW).
     * QGroundControl ``src/FactSystem/ParameterManager.cc`` (mavlink/qgroundcontrol): the ``.params`` format.
 
-Not exported (PX4 has no such parameters): mass, inertia, rotor speed limits, rotor inertia, body drag, name,
+Not exported (PX4 has no such parameters): mass, inertia, rotor speed limits, rotor inertia, body drag, motor
+time constants (PX4 has none; its per-motor slew parameters limit the output signal, not the speed), rotor
+aerodynamics (EKF2_MCOEF lumps rotor drag, speed and mass into one estimator constant), name,
 failed rotors (all in the comment lines), the paper ``Layout`` (an imported airframe has explicit rotors).
 PX4's multirotor controllers command thrust along body Z only: tilted axes give PX4 the right effectiveness
 matrix, but lateral thrust is not commanded by the stock multirotor controllers.
@@ -64,6 +69,7 @@ matrix, but lateral thrust is not commanded by the stock multirotor controllers.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -80,6 +86,7 @@ from .airframes import BODY_DRAG, DEFAULT_MASS, INERTIA, MAX_RPM, ROTOR_INERTIA
 from .conventions import rad_s_to_rpm, rpm_to_rad_s
 from .errors import AirframeError
 from .output import write_text
+from .propulsion import MotorDynamics, RotorAerodynamics
 
 SCHEMA_VERSION: int = 1
 """Version of the ``# mrctrl.KEY = JSON`` comment schema written by :func:`write_px4_params`."""
@@ -106,7 +113,7 @@ _NUMBER_RE = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _NONFINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
 _META_RE = re.compile(r"#\s*mrctrl\.([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*)")
 _META_KEYS = ("schema", "version", "name", "mass", "inertia", "omega_max", "omega_min", "rotor_inertia",
-              "body_drag", "failed_rotors")
+              "body_drag", "failed_rotors", "motor", "rotor_aerodynamics", "rotor_radius")
 _SAME_COEFFICIENT_RTOL = 1e-6  # REAL32 rounding on the vehicle is ~6e-8
 
 
@@ -191,6 +198,10 @@ def _metadata(airframe: Airframe) -> dict[str, Any]:
         "rotor_inertia": airframe.rotor_inertia,
         "body_drag": list(airframe.body_drag),
         "failed_rotors": list(airframe.failed_rotors),
+        "motor": None if airframe.motor is None else dataclasses.asdict(airframe.motor),
+        "rotor_aerodynamics": None if airframe.rotor_aerodynamics is None else
+        dataclasses.asdict(airframe.rotor_aerodynamics),
+        "rotor_radius": airframe.rotor_radius,
     }
 
 
@@ -312,12 +323,23 @@ def _check_meta_value(key: str, value: Any, where: str) -> Any:
     elif key == "body_drag":
         ok = isinstance(value, list) and len(value) == 3 and all(number(v) for v in value)
         expected = "3 numbers"
+    elif key in _PROPULSION:
+        cls = _PROPULSION[key]
+        ok = value is None or (isinstance(value, dict) and set(value) <= set(cls.__dataclass_fields__)
+                               and all(v is None or number(v) for v in value.values()))
+        expected = f"null or a table of {sorted(cls.__dataclass_fields__)}"
+    elif key == "rotor_radius":
+        ok = value is None or number(value)
+        expected = "null or a number"
     else:  # failed_rotors
         ok = isinstance(value, list) and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
         expected = "a list of 0-based rotor indices"
     if not ok:
         raise AirframeError(f"{where}: mrctrl.{key} must be {expected}, got {value!r}")
     return value
+
+
+_PROPULSION = {"motor": MotorDynamics, "rotor_aerodynamics": RotorAerodynamics}
 
 
 def _parse_text(text: str, source: str) -> _Parsed:
@@ -572,7 +594,14 @@ def airframe_from_px4(
         "body_drag": body_drag if body_drag is not None else meta.get("body_drag", BODY_DRAG),
         "name": name if name is not None else meta.get("name", default_name),
         "failed_rotors": tuple(meta.get("failed_rotors", ())),
+        "rotor_radius": meta.get("rotor_radius"),
     }
+    for key, cls in _PROPULSION.items():
+        if meta.get(key) is not None:
+            try:
+                fields[key] = cls(**meta[key])
+            except ValueError as exc:
+                raise AirframeError(f"{parsed.where('mrctrl.' + key)}: mrctrl.{key}: {exc}") from exc
     try:
         return Airframe(rotors=tuple(rotors), thrust_coefficient=b, drag_coefficient=d, omega_max=omega_max,
                         omega_min=omega_min, **fields)

@@ -183,3 +183,18 @@ def test_zoo_flies_the_airframes_own_motor_lag(controller):
         err = np.asarray(res.position_error)  # |p - p_ref| on the plant grid [m]
         assert res.metrics.outcome == "completed", (label, res.metrics.outcome_reason)
         assert float(err[res.simulation.t >= 1.0].max()) < 0.2, label
+
+
+def test_px4_export_and_import_keep_the_nominal_propulsion(tmp_path):
+    from mrctrl.px4 import airframe_from_px4, write_px4_params
+
+    for label, af in ZOO.items():
+        path = write_px4_params(af, tmp_path / f"{label}.params")
+        back = airframe_from_px4(path)
+        assert (back.motor, back.rotor_aerodynamics, back.rotor_radius) == \
+            (af.motor, af.rotor_aerodynamics, af.rotor_radius), label
+    text = (tmp_path / "micro_quad.params").read_text()
+    bad = text.replace('"time_constant_up": 0.072', '"time_constant_up": -1')
+    (tmp_path / "bad.params").write_text(bad)
+    with pytest.raises(AirframeError, match=r"mrctrl.motor: MotorDynamics.time_constant_up"):
+        airframe_from_px4(tmp_path / "bad.params")

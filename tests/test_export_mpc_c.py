@@ -42,6 +42,7 @@ from mrctrl import airframes
 from mrctrl.cli import main
 from mrctrl.codegen import compiler
 from mrctrl.errors import InputError
+from mrctrl.plant import PlantModel
 from mrctrl.references import FigureEight, Hover, Step
 from mrctrl.simulation import simulate
 from mrctrl.wind import parse_wind_spec
@@ -59,6 +60,8 @@ CASES = {  # airframe, sampled reference from C, reference, other NMPC settings
     "radial20": (airframes.default(tilt_deg=20), False, REFERENCE, {}),  # the paper's case: effectively under-actuated
     "rate_limit": (airframes.default(tilt_deg=20, scheme="tangential"), False, Step(target=(0.0, 0.0, 2.0), time=0.0),
                    {"rate_limit": RATE}),  # the C side hands the previous command to the step
+    # motor states in the model (18 states): the C side keeps the motor estimate; flown with the airframe's lag
+    "motor": (airframes.default(tilt_deg=20, scheme="tangential"), False, REFERENCE, {"motor_model": True}),
 }
 LOOP_SECONDS = 3.0
 GUST = "1cos:6,1,1"  # a 6 m/s gust of 1 s from t = 1 s
@@ -107,8 +110,9 @@ def _lockstep(export: MPCExport) -> dict:
                          "d_c": c.disturbance_estimate})
             return rc
 
+    plant = PlantModel(name="motors", motors=None) if mpc.config.motor_model else None
     sim = simulate(mpc.airframe, LOOP_SECONDS, x0=reference.initial_state(), controller=Lockstep(),
-                   wind=parse_wind_spec(GUST))
+                   wind=parse_wind_spec(GUST), plant=plant)
     return {"rows": rows, "sim": sim}
 
 
@@ -136,7 +140,9 @@ def test_c_step_in_the_loop_applies_the_python_nmpc_inputs(loops, built, name):
     t0, X, U = built[name].load().plan()
     last = rows[-1]["py"]
     assert t0 == pytest.approx(last.t, abs=0) and np.max(np.abs(U - last.predicted_inputs)) / scale <= EXACT
-    np.testing.assert_allclose(X, last.predicted_states, rtol=0, atol=1e-8)
+    assert X.shape == (export.horizon + 1, export.n_states) == (export.horizon + 1, export.controller.ocp.nx)
+    np.testing.assert_allclose(X[:, :12], last.predicted_states, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(X, export.controller._plan.X, rtol=0, atol=1e-8)  # the motor states too
     assert rows[-1]["c"].cost == pytest.approx(last.cost, rel=1e-9)
     # and the loop closed through C tracks the reference (within 0.15 m after 2 s, through the gust)
     sim = loops[name]["sim"]
@@ -232,10 +238,10 @@ int main(void) {
     # with a rate limit (no active-set solver, only the QP without inequalities) 3 m off and climbing at 4 m/s:
     # that answer is outside the rotor limits, so HPIPM must run, and cannot
     ("rate_limit", "3, -3, -3, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0", ("solver_failed", "hover", 4096, 0)),
-    # the Riccati active-set solver's answers need no HPIPM workspace: at the hover point, and 1 m off (rotor
-    # limits active in the plan)
+    # the Riccati active-set solver's answers need no HPIPM workspace: at the hover point, and 0.5 m off (18
+    # rotor limits active in the plan; 1 m off, with the position weight of 400, takes it more than 10 changes)
     ("radial20", "0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0", ("success", "none", 4096, 1)),
-    ("radial20", "1, -1, -1, 1, 0, 0, 0, 0, 0, 1.3, 0, 0, 0", ("success", "none", 4096, 1)),
+    ("radial20", "0.5, -0.5, -0.5, 1, 0, 0, 0, 0, 0, 1.3, 0, 0, 0", ("success", "none", 4096, 1)),
     # 3 m off the active-set solver gives up (10 changes of its active set), and HPIPM cannot run
     ("radial20", "3, -3, -3, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0", ("solver_failed", "hover", 4096, 0)),
 ])

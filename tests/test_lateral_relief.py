@@ -162,8 +162,9 @@ def test_the_compiled_loop_applies_the_same_relief(kind):
 
 def test_the_nmpc_targets_tilt_too_and_make_its_hover_offset_free():
     """The NMPC's targets use the same rule (MPCConfig.lateral_force_share): with level targets the 10 m/s
-    wind's rotor drag cannot be held at level attitude, the targets are infeasible and the MPC settles 3 cm
-    off; with the relief the targets tilt and the hover is offset-free."""
+    wind's rotor drag cannot be held at level attitude, the targets are infeasible and the MPC settles 7 mm
+    off (3 cm with the position weight of 60-80 before); with the relief the targets tilt and the hover is
+    offset-free."""
     from controllers.mpc import NMPC
 
     plant = PlantModel(name="rotor-drag", aerodynamics=REALISTIC.aerodynamics)
@@ -173,5 +174,5 @@ def test_the_nmpc_targets_tilt_too_and_make_its_hover_offset_free():
         res = simulate(TANGENTIAL, 4.0, controller=mpc, wind=parse_wind_spec("steady:10,0,0", 0), plant=plant)
         assert res.status is ExitStatus.COMPLETED
         final[share] = float(np.linalg.norm(res.states[-1, 0:3]))
-    assert final[None] > 0.01
+    assert final[None] > 0.005
     assert final[0.8] < 1e-3

@@ -69,11 +69,15 @@ def test_prediction_equals_plant_when_discretisation_is_refined():
 # ------------------------------------------------------------------------------------------ solvers
 @pytest.mark.parametrize("solver", [s for s in ("fast", "sqp", "fatrop") if s in available_solvers()])
 def test_converged_solvers_agree_with_ipopt(solver):
+    # the weights of before the position weight became 400: at 400 this far-off step's optimum is flat along a
+    # direction of the inputs (IPOPT at tol 1e-10 stops 1.1e-3 of u_max from the fast step's answer, at a cost
+    # 1.5e-8 higher), so the inputs would test IPOPT's stopping point, not the solvers' agreement
+    weights = MPCWeights(position=(60.0, 60.0, 80.0))
     x = euler_state_to_quaternion_state(X_OFF)
-    ref_plan = NMPC(AF, reference=STEP, solver="ipopt", tolerance=1e-10).solve(0.0, x)
+    ref_plan = NMPC(AF, reference=STEP, solver="ipopt", tolerance=1e-10, weights=weights).solve(0.0, x)
     kw = {"fast": dict(max_iterations=40, tolerance=1e-10), "sqp": dict(max_iterations=60, tolerance=1e-9),
           "fatrop": dict(tolerance=1e-9)}[solver]
-    plan = NMPC(AF, reference=STEP, solver=solver, **kw).solve(0.0, x)
+    plan = NMPC(AF, reference=STEP, solver=solver, weights=weights, **kw).solve(0.0, x)
     assert ref_plan.status is MPCStatus.SUCCESS and plan.status is MPCStatus.SUCCESS
     assert plan.cost == pytest.approx(ref_plan.cost, rel=1e-7)
     np.testing.assert_allclose(plan.predicted_inputs / HI, ref_plan.predicted_inputs / HI, atol=1e-6)

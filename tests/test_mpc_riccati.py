@@ -244,7 +244,8 @@ def test_coupled_constraints_try_the_qp_without_inequalities_first():
     ref = Step(target=(0.0, 0.0, 2.0), time=0.0)
     kw = dict(reference=ref, control_period=0.02, observer=True, rate_limit=2e5)
     err, raws = _lockstep(af, ref, 3.0, NMPC(af, solver="rti-dense", **kw), NMPC(af, **kw))
-    assert err < 1e-8 and raws["riccati active set"] >= 50 and raws["hpipm"] >= 5, raws
+    # HPIPM's tolerance on the coupled QPs (as in test_mpc_step's rate-limit lockstep)
+    assert err < 3e-8 and raws["riccati active set"] >= 50 and raws["hpipm"] >= 5, raws
     tilted = NMPC(AF["flat"], reference=Hover(), max_tilt_deg=30.0)
     assert tilted._backend.active_set_iterations == 0
     assert tilted.solve(0.0, np.zeros(12)).raw_status.startswith("riccati")

@@ -84,7 +84,9 @@ def test_rate_limit_matches_the_dense_rti_and_holds():
     rate = 2e5  # rad^2/s^3, what shapes a 2 m climb
     af = AIRFRAMES["tangential20"]
     err, fast, _, statuses = _lockstep(af, Step(target=(0.0, 0.0, 2.0), time=0.0), 0.6, rate_limit=rate)
-    assert err < 1e-8 and all(s is MPCStatus.SUCCESS for s, _ in statuses)
+    # 3e-8 of omega_max^2: HPIPM answers these coupled QPs to its tolerance; with the position weight of 400
+    # (was 60-80) the climb's QPs are stiffer and the two solvers' answers 1.4e-8 apart
+    assert err < 3e-8 and all(s is MPCStatus.SUCCESS for s, _ in statuses)
     structure = fast._backend.structure
     assert structure["nx"][1] == 12 + 6 and structure["ng"][1] == 6  # du_{k-1} carried as a state
     steps = np.abs(np.diff(fast.last_result.predicted_inputs, axis=0))

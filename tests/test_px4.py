@@ -222,7 +222,7 @@ def test_full_vehicle_dump_only_the_geometry_is_read(tmp_path):
     values = read_px4_params(path)
     assert set(values) == set(px4_parameters(af)) | {f"mrctrl.{k}" for k in (
         "schema", "version", "name", "mass", "inertia", "omega_max", "omega_min", "rotor_inertia", "body_drag",
-        "failed_rotors")}
+        "failed_rotors", "motor", "rotor_aerodynamics", "rotor_radius")}
     assert values["mrctrl.version"] == px4_module._mrctrl_version() != ""
     assert values["mrctrl.schema"] == SCHEMA_VERSION
     _assert_same_airframe(airframe_from_px4(path), af)

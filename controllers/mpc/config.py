@@ -31,6 +31,21 @@ RECOVERY_STAGES: tuple[str, ...] = ("reseed", "ipopt")
 
 
 
+def motor_model_default(airframe: Any, motors_lag: bool = True) -> bool:
+    """Whether the NMPC should predict with ``airframe``'s motor lag (``MPCConfig.motor_model``): when the
+    airframe gives motor dynamics and the rotors of the vehicle flown lag at all (``motors_lag``: False for the
+    ideal plant, the paper's model with rotors that follow their command at once).
+
+    Measured (bench/README.md): a lag the model does not have destroys the NMPC (the 30 g quadrotor's 72 ms
+    motors: divergence without the model, 0.5 cm RMSE with it on the figure-eight in a 3 m/s wind; the
+    tangential 20 deg hexarotor with 50/100 ms motors and 20 ms sensor latency, its airframe saying 30/60 ms:
+    without the model 2 of 6 runs crash, at 100/200 ms 6 of 6; with it 12 of 12 complete with 0.2-0.9 cm);
+    a lag the vehicle does not have costs as much the other way (the 30 g quadrotor on the ideal plant with
+    the 72 ms model: 23 cm against 0.5 cm without)."""
+    motor = getattr(airframe, "motor", None)
+    return bool(motors_lag) and motor is not None and not motor.ideal
+
+
 def _positive(owner: str, name: str, value: Any, allow_none: bool = False, allow_zero: bool = False) -> Any:
     if value is None and allow_none:
         return None
@@ -55,9 +70,14 @@ class MPCWeights:
             linearisation (infinite-horizon tail, the usual stabilising choice); ``"scaled"`` - the stage
             state weight times ``terminal_scale``.
         terminal_scale: factor for ``terminal="scaled"``.
+
+    The position weight (400 / m^2) was raised from (60, 60, 80) once the controller predicted over the
+    sensor latency (:mod:`controllers.latency`): on the realistic plant in moderate Dryden turbulence it takes
+    the paper's hexarotor from 3.9 to 2.2 cm median RMSE on the figure-eight (SE(3): 3.4 cm), and every
+    cell of {flat, tangential 20, radial 20} x {figure8, lateral, hover} the same way (bench/README.md).
     """
 
-    position: Any = (60.0, 60.0, 80.0)
+    position: Any = (400.0, 400.0, 400.0)
     attitude: Any = (100.0, 100.0, 30.0)
     velocity: Any = (6.0, 6.0, 6.0)
     rates: Any = (1.0, 1.0, 1.0)
@@ -129,6 +149,9 @@ class MPCConfig:
         recovery_iterations: SQP iterations (certified QPs) of the ``"reseed"`` stage.
         recovery_time: wall-time budget [s] of the ``"ipopt"`` stage (IPOPT's ``max_wall_time``); None = the
             control period. The stage is skipped when the step has already used its control period.
+        motor_model: the airframe's nominal motor lag in the prediction model (rotor speeds as states, the
+            commanded speeds as inputs: :mod:`controllers.mpc.ocp`), in every solver and the C export; needs
+            ``Airframe.motor``. :func:`motor_model_default` is the rule tracking runs use.
     """
 
     horizon: int = 20
@@ -150,6 +173,7 @@ class MPCConfig:
     recovery: tuple[str, ...] = ("reseed",)
     recovery_iterations: int = 3
     recovery_time: float | None = None
+    motor_model: bool = False
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -217,6 +241,8 @@ class MPCConfig:
                              f"{self.recovery_iterations!r}")
         set_(self, "recovery_iterations", int(self.recovery_iterations))
         set_(self, "recovery_time", _positive("MPCConfig", "recovery_time [s]", self.recovery_time, allow_none=True))
+        if not isinstance(self.motor_model, bool):
+            raise InputError(f"MPCConfig.motor_model must be True or False, got {self.motor_model!r}")
 
     @property
     def period(self) -> float:

@@ -33,12 +33,13 @@ from mrctrl.conventions import N_EULER_STATES, N_QUATERNION_STATES, quaternion_s
 from mrctrl.errors import InputError, SolverError
 from mrctrl.references import Hover
 
+from ..latency import LatencyConfig, LatencyPredictor, make_predictor
 from ..observer import DisturbanceObserver, ObserverConfig, make_observer
 from ..targets import TargetGenerator
 from .backend import BackendSolution, SolveInputs
 from .config import MPCConfig, MPCWeights
 from .nlp import NLPBackend
-from .ocp import TrackingOCP
+from .ocp import TrackingOCP, motor_step
 from .results import FallbackSource, MPCResult, MPCStatus
 from .solvers import make_backend
 
@@ -62,7 +63,7 @@ def _same(a: Any, b: Any) -> bool:
 _CONFIG_DEFAULTS = dict(control_period=None, max_tilt_deg=None, idle_speed_fraction=0.1, max_iterations=None,
                         tolerance=1e-6, max_solve_time=None, compile=True, raise_on_failure=False,
                         authority_threshold=None, lateral_force_share=0.8, recovery=("reseed",),
-                        recovery_iterations=3, recovery_time=None)
+                        recovery_iterations=3, recovery_time=None, motor_model=False)
 
 
 class NMPC:
@@ -81,9 +82,12 @@ class NMPC:
             observer, as in ``mrctrl track``) or None/False (none); its estimate feeds the disturbance parameter in
             :meth:`step`.
         control_period, max_tilt_deg, idle_speed_fraction, max_iterations, tolerance, max_solve_time,
-        compile, raise_on_failure, authority_threshold, recovery, recovery_iterations, recovery_time: see
-            :class:`MPCConfig`.
+        compile, raise_on_failure, authority_threshold, recovery, recovery_iterations, recovery_time,
+        motor_model: see :class:`MPCConfig`.
         wind: air velocity [m/s] in E assumed by the prediction (default 0: the observer absorbs it).
+        latency: a :class:`~controllers.latency.LatencyConfig` (or a ready predictor): :meth:`step` solves from
+            the measured state predicted over the sensor latency and the computation delay through the commands
+            already sent (:mod:`controllers.latency`); None: from the measurement as it is.
         config: a complete :class:`MPCConfig` instead of the individual settings above.
     """
 
@@ -112,7 +116,9 @@ class NMPC:
         recovery: Any = ("reseed",),
         recovery_iterations: int = 3,
         recovery_time: float | None = None,
+        motor_model: bool = False,
         wind: Any = None,
+        latency: LatencyConfig | LatencyPredictor | None = None,
         config: MPCConfig | None = None,
     ) -> None:
         if not isinstance(airframe, Airframe):
@@ -124,7 +130,7 @@ class NMPC:
                 idle_speed_fraction=idle_speed_fraction, max_iterations=max_iterations, tolerance=tolerance,
                 max_solve_time=max_solve_time, compile=compile, raise_on_failure=raise_on_failure,
                 authority_threshold=authority_threshold, lateral_force_share=lateral_force_share, recovery=recovery,
-                recovery_iterations=recovery_iterations, recovery_time=recovery_time)
+                recovery_iterations=recovery_iterations, recovery_time=recovery_time, motor_model=motor_model)
         else:
             given = dict(horizon=horizon, dt=dt, weights=weights, substeps=substeps, solver=solver,
                          rate_limit=rate_limit, control_period=control_period, max_tilt_deg=max_tilt_deg,
@@ -132,7 +138,8 @@ class NMPC:
                          tolerance=tolerance, max_solve_time=max_solve_time, compile=compile,
                          raise_on_failure=raise_on_failure, authority_threshold=authority_threshold,
                          lateral_force_share=lateral_force_share, recovery=recovery,
-                         recovery_iterations=recovery_iterations, recovery_time=recovery_time)
+                         recovery_iterations=recovery_iterations, recovery_time=recovery_time,
+                         motor_model=motor_model)
             defaults = dict(_CONFIG_DEFAULTS, horizon=20, dt=0.05, weights=None, substeps=1, solver="fast",
                             rate_limit=None)
             clash = sorted(k for k, v in given.items() if not _same(v, defaults[k]))
@@ -164,6 +171,9 @@ class NMPC:
             raise InputError(f"wind must be 3 finite numbers [m/s], got {wind!r}")
         self.wind = wind_arr
         self.observer = make_observer(self.airframe, self.period, observer)
+        self.predictor = make_predictor(self.airframe, self.period, latency)
+        self._motor: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, z(t), command from t), normalised
+        self._z = self.ocp.u_hover_n[:self.ocp.n_motor].copy()  # this step's motor-state estimate
         self._lower, self._upper = airframe.rotor_limits()
         self._plan: _Plan | None = None
         self._last_command: np.ndarray | None = None
@@ -211,12 +221,15 @@ class NMPC:
         """Forget the warm start, the previous command and the observer state."""
         self._plan = None
         self._last_command = None
+        self._motor = None
         self.last_result = None
         self._backend.reset()
         if self._robust is not None:
             self._robust.reset()
         if self.observer is not None:
             self.observer.reset()
+        if self.predictor is not None:
+            self.predictor.reset()
 
     def target_trajectory(self, t: float, disturbance: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """The targets the cost tracks at time ``t`` [s]: Euler states (N+1, 12) and inputs omega^2 (N, n)
@@ -227,21 +240,38 @@ class NMPC:
 
     # ------------------------------------------------------------------ prediction
     def predict(self, state: Any, omega_squared: Any, disturbance: Any = None, wind: Any = None) -> np.ndarray:
-        """The prediction model: Euler states (N+1, 12) from ``state`` (12 or 13) under inputs (N, n) omega^2."""
+        """The prediction model: Euler states (N+1, 12) from ``state`` (12 or 13) under inputs (N, n) omega^2
+        (with a motor model, from the rotor speeds of :meth:`motor_estimate` at the last step)."""
         x0 = self._euler_state(np.asarray(state, dtype=float).ravel())
         U = np.atleast_2d(np.asarray(omega_squared, dtype=float)) / self.ocp.u_scale
         if U.shape[1] != self.ocp.nu:
             raise InputError(f"omega_squared must have {self.ocp.nu} columns, got shape {U.shape}")
-        return self.ocp.rollout(x0, U, self.wind if wind is None else wind, disturbance)
+        return self.ocp.rollout(x0, U, self.wind if wind is None else wind, disturbance)[:, :N_EULER_STATES]
+
+    def motor_estimate(self, t: float) -> np.ndarray:
+        """With ``MPCConfig.motor_model``: the rotors' normalised squared speeds ``omega^2 / omega_max^2`` (n,) at
+        ``t`` [s], from the commands this controller sent through the model's lag (the hover trim before the
+        first); an empty array without a motor model."""
+        ocp = self.ocp
+        if not ocp.n_motor or self._motor is None:
+            return ocp.u_hover_n[:ocp.n_motor].copy()
+        t0, z0, command = self._motor
+        return motor_step(z0, command, max(float(t) - t0, 0.0), ocp.motor_time_constant)
 
     # ------------------------------------------------------------------ Controller protocol
     def step(self, t: float, state: Any) -> MPCResult:
-        """Observer update (when attached) and one MPC solve at time ``t`` [s] from the measured ``state``."""
-        start = time.perf_counter()
+        """Observer update (when attached), the latency prediction (when configured) and one MPC solve at time
+        ``t`` [s] from the measured ``state``."""
+        start, cpu = time.perf_counter(), time.thread_time()
         disturbance = None
         if self.observer is not None:
             disturbance = self.observer.update(t, state, self._last_command)
-        return self._solve(float(t), state, disturbance, start)
+        if self.predictor is None:
+            return self._solve(float(t), state, disturbance, start)
+        predicted = self.predictor.predict(t, state, self._disturbance(disturbance))
+        result = self._solve(float(t), predicted, disturbance, start)
+        self.predictor.record(t, result.omega_squared, time.thread_time() - cpu)
+        return result
 
     def solve(self, t: float, state: Any, disturbance: Any = None) -> MPCResult:
         """One MPC solve at time ``t`` [s] from ``state`` (13 quaternion or 12 Euler).
@@ -252,11 +282,15 @@ class NMPC:
 
     # ------------------------------------------------------------------ internals
     def _euler_state(self, arr: np.ndarray) -> np.ndarray:
+        """The model state (nx,) of a measurement: its Euler states and, with a motor model, this step's motor
+        estimate."""
         if arr.shape == (N_QUATERNION_STATES,):
-            return quaternion_state_to_euler_state(arr)
-        if arr.shape == (N_EULER_STATES,):
-            return arr.copy()
-        raise InputError(f"state must have 13 (quaternion) or 12 (Euler) elements, got shape {arr.shape}")
+            x = quaternion_state_to_euler_state(arr)
+        elif arr.shape == (N_EULER_STATES,):
+            x = arr.copy()
+        else:
+            raise InputError(f"state must have 13 (quaternion) or 12 (Euler) elements, got shape {arr.shape}")
+        return np.concatenate([x, self._z]) if self.ocp.n_motor else x
 
     def _disturbance(self, disturbance: Any) -> np.ndarray:
         if disturbance is None:
@@ -274,6 +308,7 @@ class NMPC:
         if arr.shape not in ((N_QUATERNION_STATES,), (N_EULER_STATES,)):
             raise InputError(f"state must have 13 (quaternion) or 12 (Euler) elements, got shape {arr.shape}")
         d = self._disturbance(disturbance)
+        self._z = self.motor_estimate(t)
         if not np.all(np.isfinite(arr)) or (arr.size == 13 and np.linalg.norm(arr[3:7]) < 1e-6):
             return self._fail(t, start, None, MPCStatus.INVALID_STATE, "invalid state",
                               "measured state is not finite (or has a zero quaternion)", d)
@@ -292,6 +327,7 @@ class NMPC:
         if not np.all(np.isfinite(d)):
             d = np.zeros(6)
         refs, u_ref = self._target(refs, acc, d)
+        refs = ocp.state_targets(refs, u_ref)
         X_guess, U_guess, shift = self._warm_start(t, x0, u_ref)
         u_prev = None if self._last_command is None else self._last_command / ocp.u_scale
         inputs = SolveInputs(x0, X_guess, U_guess, refs, u_ref, d, self.wind, u_prev, shift)
@@ -329,17 +365,19 @@ class NMPC:
         if not np.all(np.isfinite(d)):
             d = np.zeros(6)
         u_prev = None if self._last_command is None else self._last_command / ocp.u_scale
+        # the compiled step takes the motor estimate after the measured state
+        state_in = np.concatenate([state, self._z]) if ocp.n_motor else state
         try:
-            sol = self._backend.step(t, state, d, self.wind, u_prev, self._plan, refs, acc)
+            sol = self._backend.step(t, state_in, d, self.wind, u_prev, self._plan, refs, acc)
         except Exception as exc:  # the loop boundary: report, fall back, never propagate (unless asked)
             return self._recover(t, start, self._euler_state(state), d, MPCStatus.SOLVER_FAILED, "exception",
-                                 f"{type(exc).__name__}: {exc}", None, state)
+                                 f"{type(exc).__name__}: {exc}", None, state_in)
         if not sol.status.usable:
             return self._recover(t, start, self._euler_state(state), d, sol.status, sol.raw_status,
-                                 f"RTI: {sol.raw_status}", sol, state)
+                                 f"RTI: {sol.raw_status}", sol, state_in)
         if not (np.all(np.isfinite(sol.U)) and np.all(np.isfinite(sol.X))):
             return self._recover(t, start, self._euler_state(state), d, MPCStatus.SOLVER_FAILED, sol.raw_status,
-                                 "solver returned a non-finite solution", sol, state)
+                                 "solver returned a non-finite solution", sol, state_in)
         return self._accept(t, start, sol, d)
 
     def _accept(self, t: float, start: float, sol: Any, d: np.ndarray, source: FallbackSource = FallbackSource.NONE,
@@ -356,7 +394,7 @@ class NMPC:
         command = np.clip(U[0] * ocp.u_scale, self._lower, self._upper)
         result = MPCResult(
             omega_squared=command, status=status, fallback_source=source, t=t,
-            predicted_times=t + cfg.dt * np.arange(ocp.N + 1), predicted_states=sol.X,
+            predicted_times=t + cfg.dt * np.arange(ocp.N + 1), predicted_states=sol.X[:, :N_EULER_STATES],
             predicted_inputs=U * ocp.u_scale, iterations=iterations + sol.iterations,
             solve_time=time.perf_counter() - start, solver_time=solver_time + sol.solver_time, cost=sol.cost,
             solver=self._backend.name, raw_status=sol.raw_status if raw is None else raw, message=message,
@@ -370,7 +408,8 @@ class NMPC:
         :mod:`controllers.mpc.results`), then :meth:`_fail` (previous plan, hover trim).
 
         ``x0``: the measured Euler state; ``problem``: for the dense RTI the (x0 with the yaw unwrapped, targets,
-        target inputs) it solved, for the compiled one the measured state as it was passed in (13 or 12)."""
+        target inputs) it solved, for the compiled one the measured state as it was passed in (13 or 12, and the
+        motor estimate with a motor model)."""
         cfg = self.config
         iterations = 0 if sol is None else int(sol.iterations)
         solver_time = 0.0 if sol is None else float(sol.solver_time)
@@ -382,6 +421,7 @@ class NMPC:
             if self._backend.whole_step:
                 refs, acc = self.ocp.reference_trajectory(self._reference, t)
                 targets, u_ref = self._target(refs, acc, d)
+                targets = self.ocp.state_targets(targets, u_ref)
                 x0 = x0.copy()
                 x0[5] += 2 * math.pi * round((targets[0, 5] - x0[5]) / (2 * math.pi))
             else:
@@ -426,6 +466,8 @@ class NMPC:
         return self._fail(t, start, x0, status, raw, f"{message}; " + "; ".join(notes), d, chain)
 
     def _finish(self, t: float, result: MPCResult) -> MPCResult:
+        if self.ocp.n_motor:
+            self._motor = (t, self._z.copy(), result.omega_squared / self.ocp.u_scale)
         self._last_command = result.omega_squared.copy()
         self.last_result = result
         return result
@@ -436,7 +478,7 @@ class NMPC:
         plan = self._plan
         if plan is None or t - plan.t0 < 0 or t - plan.t0 >= N * ocp.dt:
             X = np.tile(x0, (N + 1, 1))
-            X[:, 6:] = 0.0
+            X[:, 6:N_EULER_STATES] = 0.0
             X[0] = x0
             return X, u_ref.copy(), 0
         X, U = self._shifted_plan(plan, t)
@@ -467,7 +509,7 @@ class NMPC:
             source = FallbackSource.PREVIOUS_PLAN
             detail = f"applied the plan of t={plan.t0:.4g} s"
         else:
-            base = np.zeros(N_EULER_STATES) if x0 is None else x0
+            base = np.zeros(ocp.nx) if x0 is None else x0
             X = np.tile(base, (ocp.N + 1, 1))
             U = np.tile(ocp.u_hover_n, (ocp.N, 1))
             source = FallbackSource.HOVER
@@ -475,7 +517,7 @@ class NMPC:
         command = np.clip(U[0] * ocp.u_scale, self._lower, self._upper)
         result = MPCResult(
             omega_squared=command, status=status, fallback_source=source, t=t,
-            predicted_times=t + ocp.dt * np.arange(ocp.N + 1), predicted_states=np.nan_to_num(X),
+            predicted_times=t + ocp.dt * np.arange(ocp.N + 1), predicted_states=np.nan_to_num(X[:, :N_EULER_STATES]),
             predicted_inputs=U * ocp.u_scale, iterations=0 if sol is None else sol.iterations,
             solve_time=time.perf_counter() - start, solver_time=0.0 if sol is None else sol.solver_time,
             cost=float("nan"), solver=self._backend.name, raw_status=raw, message=f"{message}; {detail}",

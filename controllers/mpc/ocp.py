@@ -20,11 +20,24 @@ Cost (the same function for every backend)
     disturbance-consistent targets of :mod:`controllers.targets`: the reference and the hover trim when
     nothing accelerates or pushes the vehicle. The disturbance parameter ``d = [F_ext (E) N, tau_ext (B) N m]``
     and the wind (air velocity in E) are held constant over the horizon.
+
+Motor dynamics (``MPCConfig.motor_model``)
+    With the airframe's nominal motor lag (:attr:`mrctrl.airframe.Airframe.motor`) in the model, the state is
+    ``[x (12), z (n)]`` with ``z = omega_actual^2 / u_max`` the rotors' normalised squared speeds, and the
+    input is the *commanded* ``u_c / u_max``: ``dz/dt = (u_c - z) / tau`` with ``tau`` the mean of the up and
+    down time constants (a first-order lag in omega^2, the linearisation of the lag in omega about any speed),
+    and the thrust and torques come from z. Over a shooting interval the lag is solved exactly
+    (:func:`motor_step`: ``z(s) = u_c + (z_0 - u_c) exp(-s / tau)``) and the rigid body integrated by RK4 with
+    z(s) at its stages. The motor states are weighted like the inputs (``MPCWeights.input`` on
+    ``(z - u_ref)^2``) and tracked to the target inputs; the NMPC estimates them from the commands it sent
+    (:meth:`~controllers.mpc.nmpc.NMPC.motor_estimate`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -38,6 +51,13 @@ from mrctrl.references import reference_states
 from mrctrl.trim import hover_trim
 
 from .config import MPCConfig
+
+
+def motor_step(z: Any, u_command: Any, h: float, tau: float) -> Any:
+    """Normalised squared rotor speeds after ``h`` [s] of the lag ``dz/dt = (u_c - z) / tau`` toward the constant
+    command (the exact solution; numpy arrays or CasADi expressions)."""
+    decay = math.exp(-float(h) / float(tau))
+    return u_command + (z - u_command) * decay
 
 JACOBIAN_FLOOR_FRACTION = 0.05
 """Rotor speed (fraction of omega_max) below which the stage Jacobians are held at their value there."""
@@ -69,8 +89,15 @@ class TrackingOCP:
         self.model: Model = build_model(airframe)
         self.N = config.horizon
         self.dt = config.dt
-        self.nx = N_EULER_STATES
         self.nu = airframe.n_rotors
+        motor = airframe.motor
+        if config.motor_model and (motor is None or motor.ideal):
+            raise InputError(f"MPCConfig.motor_model needs the airframe's motor dynamics, and airframe "
+                             f"{airframe.name!r} gives none (Airframe.motor, the [motor] table of its file)")
+        self.motor_time_constant: float | None = \
+            0.5 * (motor.time_constant_up + motor.time_constant_down) if config.motor_model else None  # type: ignore
+        self.n_motor = self.nu if config.motor_model else 0
+        self.nx = N_EULER_STATES + self.n_motor
         lo, hi = airframe.rotor_limits()
         self.u_scale = float(airframe.omega_max**2)
         try:
@@ -86,7 +113,8 @@ class TrackingOCP:
         self.working_rotors = working
         self.bounds = Bounds(lo / self.u_scale, hi / self.u_scale,
                              None if config.max_tilt_deg is None else float(np.radians(config.max_tilt_deg)))
-        self.rk4 = self.model.rk4_step(config.dt, config.substeps, attitude="euler")
+        self.rk4 = self.model.rk4_step(config.dt, config.substeps, attitude="euler") if not self.n_motor else \
+            self._motor_rk4(config.dt, config.substeps)
 
         x = ca.SX.sym("x", self.nx)
         un = ca.SX.sym("u_normalised", self.nu)
@@ -102,27 +130,71 @@ class TrackingOCP:
         x_next_v = self.rk4(x, v * self.u_scale, wind, dist)
         jac = ca.Function("mpc_stage_jacobians", [x, v, wind, dist],
                           [ca.jacobian(x_next_v, x), ca.jacobian(x_next_v, v)])
-        A, B = jac(x, ca.fmax(un, JACOBIAN_FLOOR_FRACTION**2), wind, dist)
+        floor = JACOBIAN_FLOOR_FRACTION**2
+        x_lin = x if not self.n_motor else ca.vertcat(x[:N_EULER_STATES], ca.fmax(x[N_EULER_STATES:], floor))
+        A, B = jac(x_lin, ca.fmax(un, floor), wind, dist)  # the rotors' speeds as states floored the same way
         self.stage_linearization = ca.Function(
             "mpc_stage_linearization", [x, un, wind, dist], [x_next, ca.densify(A), ca.densify(B)],
             ["x", "u_normalised", "wind", "disturbance"], ["x_next", "A", "B"], {"cse": True})
 
         w = config.weights
-        self.Q = w.state_diagonal()
+        self.Q = np.concatenate([w.state_diagonal(), np.full(self.n_motor, w.input)])
         self.R = np.full(self.nu, w.input)
         self.P = self._terminal_weight()
 
+    def _motor_rk4(self, dt: float, substeps: int) -> ca.Function:
+        """The shooting step with motor states (module docstring): ``(x (12 + n), u_c (n) [rad^2/s^2], wind,
+        disturbance) -> x_next``; the lag solved exactly, the rigid body by RK4 at the lag's values."""
+        n, tau, scale = self.nu, float(self.motor_time_constant), self.u_scale  # type: ignore[arg-type]
+        f = self.model.dynamics
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", n)
+        wind, dist = ca.SX.sym("wind", 3), ca.SX.sym("disturbance", 6)
+        uc = u / scale
+        h = float(dt) / int(substeps)
+        xb, z = x[:N_EULER_STATES], x[N_EULER_STATES:]
+        for _ in range(int(substeps)):
+            z_mid, z_end = motor_step(z, uc, h / 2, tau), motor_step(z, uc, h, tau)
+            k1 = f(xb, z * scale, wind, dist)
+            k2 = f(xb + h / 2 * k1, z_mid * scale, wind, dist)
+            k3 = f(xb + h / 2 * k2, z_mid * scale, wind, dist)
+            k4 = f(xb + h * k3, z_end * scale, wind, dist)
+            xb = xb + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            z = z_end
+        return ca.Function("rk4_motor_step", [x, u, wind, dist], [ca.vertcat(xb, z)],
+                           ["x", "u", "wind", "disturbance"], ["x_next"], {"cse": True})
+
+    def model_states(self, states: Any, motor: Any) -> Any:
+        """Euler states (M, 12) with the motor states (M, n) appended when the model has them (numpy or
+        CasADi); ``motor`` None with a motor model is an error."""
+        if not self.n_motor:
+            return states
+        if isinstance(states, np.ndarray):
+            return np.hstack([states, np.broadcast_to(np.asarray(motor, dtype=float), (states.shape[0], self.n_motor))])
+        return ca.horzcat(states, motor)
+
+    def state_targets(self, targets: Any, u_ref: Any) -> Any:
+        """The target states (N+1, nx): the Euler targets (N+1, 12) and, with motor states, the target inputs
+        (N, n) as their targets (the last one held at node N)."""
+        if not self.n_motor:
+            return targets
+        if isinstance(targets, np.ndarray):
+            return np.hstack([targets, np.vstack([u_ref, u_ref[-1:]])])
+        return ca.horzcat(targets, ca.vertcat(u_ref, u_ref[u_ref.shape[0] - 1, :]))
+
     # ------------------------------------------------------------------ cost pieces
     def hover_state(self, position: np.ndarray | None = None, yaw: float = 0.0) -> np.ndarray:
-        """Euler state (12,) at rest, level, at ``position`` [m] (E) and ``yaw`` [rad]."""
+        """Model state (nx,) at rest, level, at ``position`` [m] (E) and ``yaw`` [rad] (the rotors, if they are
+        states, at the hover trim)."""
         x = np.zeros(self.nx)
         if position is not None:
             x[0:3] = position
         x[5] = yaw
+        x[N_EULER_STATES:] = self.u_hover_n[:self.n_motor]
         return x
 
     def _terminal_weight(self) -> np.ndarray:
-        """The terminal weight P (12, 12) and, in :attr:`terminal_source` / :attr:`terminal_note`, how it was made.
+        """The terminal weight P (nx, nx) and, in :attr:`terminal_source` / :attr:`terminal_note`, how it was made.
 
         ``terminal="dare"``: the DARE solution of the hover linearisation when it is *stabilising* (the spectral
         radius of ``A - B K`` below ``1 - DARE_STABILITY_MARGIN``). When the linearisation has an uncontrollable
@@ -160,7 +232,7 @@ class TrackingOCP:
         return Qm * w.terminal_scale
 
     def cost(self, X: np.ndarray, U: np.ndarray, refs: np.ndarray, u_ref: np.ndarray) -> float:
-        """Cost of a plan: X (N+1, 12), U (N, n) normalised, refs (N+1, 12), u_ref (N, n) normalised."""
+        """Cost of a plan: X (N+1, nx), U (N, n) normalised, refs (N+1, nx), u_ref (N, n) normalised."""
         e = X - refs
         du = U - u_ref
         stage = float(np.sum(e[:-1] ** 2 * self.Q) + np.sum(du**2 * self.R))
@@ -173,7 +245,7 @@ class TrackingOCP:
 
     def rollout(self, x0: np.ndarray, U: np.ndarray, wind: np.ndarray | None = None,
                 disturbance: np.ndarray | None = None) -> np.ndarray:
-        """Nonlinear prediction (N+1, 12) from x0 (12,) under normalised inputs U (N, n)."""
+        """Nonlinear prediction (N+1, nx) from x0 (nx,) under normalised inputs U (N, n)."""
         wind = np.zeros(3) if wind is None else np.asarray(wind, dtype=float)
         dist = np.zeros(6) if disturbance is None else np.asarray(disturbance, dtype=float)
         X = np.empty((U.shape[0] + 1, self.nx))

@@ -74,7 +74,7 @@ import casadi as ca
 import numpy as np
 
 from mrctrl.codegen import DEFAULT_FLAGS, CodegenWarning, compile_function
-from mrctrl.conventions import quaternion_state_to_euler_state
+from mrctrl.conventions import N_EULER_STATES, N_QUATERNION_STATES, quaternion_state_to_euler_state
 from mrctrl.references import has_symbolic_form, symbolic_reference_states
 
 from ..targets import TargetGenerator
@@ -364,6 +364,8 @@ class StructuredRTI:
     def __init__(self, ocp: TrackingOCP, target: TargetGenerator, reference: Any, qp_path: str = "active-set") -> None:
         cfg = ocp.config
         self.qp_path = _checked_qp_path(qp_path)
+        if ocp.nx % 2 and self.qp_path != "hpipm":  # riccati.c holds state columns as pairs
+            self.qp_path = "hpipm"
         self.ocp = ocp
         self.target = target
         self.N, self.nx, self.nu = ocp.N, ocp.nx, ocp.nu
@@ -387,7 +389,7 @@ class StructuredRTI:
         self.u_prev_in = np.zeros(nu)
         self.plan_X_in = np.zeros((N + 1) * nx)
         self.plan_U_in = np.zeros(N * nu)
-        self.refs_in = np.zeros((N + 1) * nx)
+        self.refs_in = np.zeros((N + 1) * N_EULER_STATES)  # the reference's Euler states (not the motor states)
         self.acc_in = np.zeros((N + 1) * 3)
         self.X_out = np.zeros((N + 1) * nx)
         self.U_out = np.zeros(N * nu)
@@ -400,6 +402,8 @@ class StructuredRTI:
         """Solve the QP along ``qp_path`` (:data:`QP_PATHS`) from now on: the compiled steps are built (or loaded
         from the cache) again, for ``reference``."""
         self.qp_path = _checked_qp_path(qp_path)
+        if self.ocp.nx % 2 and self.qp_path != "hpipm":
+            self.qp_path = "hpipm"
         self._functions.clear()
         self.set_reference(reference)
 
@@ -487,17 +491,20 @@ class StructuredRTI:
         # the measured state in Euler form (the quaternion of a 12-state input replaced by the identity first)
         q_meas = ca.if_else(quaternion > 0.5, x_meas[3:7], ca.DM([1.0, 0.0, 0.0, 0.0]))
         x_quat = quaternion_state_to_euler_state(ca.vertcat(x_meas[0:3], q_meas, x_meas[7:13]))
-        x0 = ca.if_else(quaternion > 0.5, x_quat, x_meas[0:nx])
+        x0 = ca.if_else(quaternion > 0.5, x_quat, x_meas[0:N_EULER_STATES])
+        if ocp.n_motor:  # the motor estimate follows the 13 measured entries
+            x0 = ca.vertcat(x0, x_meas[N_QUATERNION_STATES:])
 
         # ---------------------------------------------------------------- 1-2. reference and targets
         if reference is None:
-            refs_in, acc_in = ca.MX.sym("refs", nx * (N + 1)), ca.MX.sym("acc", 3 * (N + 1))
+            refs_in, acc_in = ca.MX.sym("refs", N_EULER_STATES * (N + 1)), ca.MX.sym("acc", 3 * (N + 1))
             ins += [refs_in, acc_in]
             names += ["refs", "acc"]
-            refs, acc = ca.reshape(refs_in, nx, N + 1).T, ca.reshape(acc_in, 3, N + 1).T
+            refs, acc = ca.reshape(refs_in, N_EULER_STATES, N + 1).T, ca.reshape(acc_in, 3, N + 1).T
         else:
             refs, acc = symbolic_reference_states(reference, t + dt * ca.DM(np.arange(N + 1)))
         targets, u_ref = self.target(refs, acc, dist)  # (N+1, 12), (N, n) normalised
+        targets = ocp.state_targets(targets, u_ref)  # (N+1, nx): with the motor states' targets
         yaw = x0[5] + 2 * math.pi * ca.floor((targets[0, 5] - x0[5]) / (2 * math.pi) + 0.5)
         x0u = ca.vertcat(x0[0:5], yaw, x0[6:])
 
@@ -511,7 +518,8 @@ class StructuredRTI:
         X_hi = X_lo[[min(k + 1, N) for k in range(N + 1)], :]
         X_sh = X_lo * (1 - frac) + X_hi * frac
         U_sh = _shifted_rows(plan_U, nu, m, N, N - 1)
-        X_cold = ca.repmat(ca.horzcat(x0u[0:6].T, ca.DM.zeros(1, 6)), N + 1, 1)
+        rest = [x0u[N_EULER_STATES:].T] if ocp.n_motor else []  # the rotors at the motor estimate
+        X_cold = ca.repmat(ca.horzcat(x0u[0:6].T, ca.DM.zeros(1, 6), *rest), N + 1, 1)
         Xw = ca.if_else(valid, X_sh, X_cold)
         Xw = ca.vertcat(x0u.T, Xw[1:, :])
         Uw = ca.if_else(valid, U_sh, u_ref)
@@ -831,13 +839,16 @@ class StructuredRTI:
             sc[2], sc[3] = 1.0, plan.t0
             np.copyto(self.plan_X_in, plan.X.reshape(-1))
             np.copyto(self.plan_U_in, plan.U.reshape(-1))
-        if x0.size == self.nx + 1:
+        motor = self.ocp.n_motor
+        core = x0.size - motor  # 13 quaternion or 12 Euler states, then the motor estimate (motor model)
+        if core == N_QUATERNION_STATES:
             sc[4] = 1.0
-            np.copyto(self.x0_in, x0)
+            self.x0_in[:core] = x0[:core]
         else:
             sc[4] = 0.0
-            self.x0_in[:self.nx] = x0
-            self.x0_in[self.nx] = 0.0
+            self.x0_in[:N_EULER_STATES] = x0[:N_EULER_STATES]
+            self.x0_in[N_EULER_STATES] = 0.0
+        self.x0_in[N_QUATERNION_STATES:] = x0[core:]
         np.copyto(self.dist_in, disturbance)
         np.copyto(self.wind_in, wind)
         if self.external_reference:

@@ -27,7 +27,7 @@ from mrctrl.wind import parse_wind_spec
 from ..geometric import GeometricController
 from ..latency import LatencyConfig
 from ..lqr import LQRController
-from ..mpc.config import SOLVER_NAMES, MPCWeights
+from ..mpc.config import SOLVER_NAMES, MPCWeights, motor_model_default
 from ..mpc.nmpc import NMPC
 
 TRAJECTORIES: tuple[str, ...] = tuple(REFERENCES)
@@ -68,6 +68,9 @@ class TrackingScenario:
             below the reference's start.
         lost_threshold, degraded_fraction: the outcome rules (:class:`mrctrl.outcome.OutcomeRules`).
         authority_threshold: the actuation verdict's threshold (:func:`mrctrl.capability.capability`).
+        motor_model: the NMPC predicts with the airframe's motor lag (:attr:`MPCConfig.motor_model`); None:
+            when the airframe gives motor dynamics and the plant's rotors lag
+            (:func:`controllers.mpc.config.motor_model_default`).
         latency_compensation: the controller predicts the measured state over the plant's sensor latency and
             the computation delay (:mod:`controllers.latency`; a fixed delay as configured, ``"measured"`` as
             the controller's previous compute time); off when there is neither.
@@ -97,6 +100,7 @@ class TrackingScenario:
     degraded_fraction: float = 0.05
     authority_threshold: float | None = None
     latency_compensation: bool = True
+    motor_model: bool | None = None
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES and self.trajectory != "figure-eight":
@@ -194,7 +198,16 @@ class TrackingScenario:
                                        authority_threshold=threshold, latency=latency)
         return NMPC(airframe, horizon=self.horizon, dt=self.dt, reference=reference, solver=self.solver,
                     weights=self.weights, observer=self.observer, control_period=self.mpc_period,
-                    authority_threshold=threshold, latency=latency)
+                    authority_threshold=threshold, latency=latency, motor_model=self.uses_motor_model)
+
+    @property
+    def uses_motor_model(self) -> bool:
+        """Whether the NMPC of this scenario predicts with the motor lag: :attr:`motor_model`, or when None
+        :func:`controllers.mpc.config.motor_model_default`: when the airframe gives motor dynamics and the plant's
+        rotors lag (not on the ideal plant, whose rotors follow their command at once)."""
+        if self.motor_model is not None:
+            return bool(self.motor_model)
+        return motor_model_default(self.airframe, not self.effective_plant().motors.ideal)
 
     def build_controller(self, reference: Any) -> Any:
         """The controller of this scenario, tracking ``reference``: the one for the airframe, wrapped in a
@@ -239,4 +252,5 @@ def scenario_dict(s: TrackingScenario) -> dict[str, Any]:
         "failures": [{"motor": ev.motor, "time": ev.time, "detection_delay": ev.detection_delay} for ev in s.failures],
         "ground": s.ground_height(), "lost_threshold": s.lost_threshold, "degraded_fraction": s.degraded_fraction,
         "latency_compensation": s.latency_compensation,
+        "motor_model": s.uses_motor_model if s.controller == "mpc" else None,
     }

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from typing import TYPE_CHECKING, Any
 
 from ..errors import MrctrlError
@@ -32,6 +33,10 @@ def info_dict(af: Airframe, authority_threshold: float | None = None) -> dict[st
         "thrust_coefficient": af.thrust_coefficient,
         "drag_coefficient": af.drag_coefficient,
         "rotor_inertia": af.rotor_inertia,
+        "motor": None if af.motor is None else dataclasses.asdict(af.motor),
+        "rotor_aerodynamics": dataclasses.asdict(af.nominal_rotor_aerodynamics()),
+        "rotor_aerodynamics_scaled": af.rotor_aerodynamics is None,
+        "rotor_radius": af.propeller_radius,
         "max_rpm": af.max_rpm,
         "tilt_deg": af.tilt_deg,
         "scheme": af.layout.scheme if af.layout else None,
