@@ -39,7 +39,7 @@ from mrctrl.conventions import (
     quaternion_state_to_euler_state,
 )
 from mrctrl.errors import InputError
-from mrctrl.plant import PlantModel, parameter_vector, plant_dynamics
+from mrctrl.plant import PlantModel, parameter_vector, plant_rk4_step
 from mrctrl.propulsion import MotorDynamics
 from mrctrl.validation import positive
 
@@ -105,22 +105,12 @@ class LatencyPredictor:
         n = airframe.n_rotors
         plant = PlantModel(name="nominal", motors=self.motor or MotorDynamics())
         self._params = ca.DM(parameter_vector(plant.vehicle(airframe, 0), plant))
-        f = plant_dynamics(n, motors=self.motor is not None, aerodynamics=False,
-                           slew=self.motor is not None and self.motor.slew_limit is not None)
-        nx = f.size1_in(0)
-        x, u, h = ca.SX.sym("x", nx), ca.SX.sym("u", n), ca.SX.sym("h")
-        d, p = ca.SX.sym("d", 6), ca.SX.sym("p", f.size1_in(4))
-        w0 = ca.DM.zeros(3)
-        k1 = f(x, u, w0, d, p)
-        k2 = f(x + h / 2 * k1, u, w0, d, p)
-        k3 = f(x + h / 2 * k2, u, w0, d, p)
-        k4 = f(x + h * k3, u, w0, d, p)
-        xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        q = xn[3:7]
-        xn = ca.vertcat(xn[0:3], q / ca.norm_2(q), xn[7:])
-        step = ca.Function("latency_rk4", [x, u, h, d, p], [xn], {"cse": True})
+        step = plant_rk4_step(n, None, motors=self.motor is not None, aerodynamics=False,
+                              slew=self.motor is not None and self.motor.slew_limit is not None)
+        nx = step.size1_in(0)
         self._step = compile_function(step)
         self._nx = nx
+        self._wind = np.zeros(3)  # still air: the observer's estimate holds the wind's force
         self._history: deque[tuple[float, np.ndarray]] = deque()
         self._omega: np.ndarray | None = None  # rotor speeds at _omega_time (motor model only)
         self._omega_time = 0.0
@@ -147,7 +137,9 @@ class LatencyPredictor:
         if not np.all(np.isfinite(u)):
             return
         self._history.append((float(t) + self.computation_delay, u.copy()))
-        horizon = float(t) - self.config.sensor_latency - 2 * self.period - 1.0
+        # the next prediction starts at t + period - L and the motor estimate at the previous one's start: the
+        # commands applied before t - L - period are not needed (the last of them is kept: it is in force then)
+        horizon = float(t) - self.config.sensor_latency - 2 * self.period
         while len(self._history) > 2 and self._history[1][0] <= horizon:
             self._history.popleft()
 
@@ -213,7 +205,7 @@ class LatencyPredictor:
         for h, u in self._segments(a, b, first):
             k = max(1, int(math.ceil(h / self.config.max_step - 1e-9)))
             for _ in range(k):
-                xs = np.asarray(self._step(xs, u, h / k, d, self._params)).reshape(-1)
+                xs = np.asarray(self._step(xs, u, self._wind, d, self._params, h / k)).reshape(-1)
         out = xs[:N_QUATERNION_STATES]
         if not np.all(np.isfinite(out)):
             return arr.copy()

@@ -63,22 +63,10 @@ from .conventions import GRAVITY, N_QUATERNION_STATES, quaternion_to_rotation
 from .errors import InputError
 from .geometry import movement_matrix_from_geometry
 from .propulsion import MotorDynamics, RotorAerodynamics
+from .propulsion import checked_number as _number
 from .tomlfile import read_toml
 
 _SQRT_EPS = 1e-3  # rad/s: the model's smoothing of sqrt(u) at a stopped rotor (mrctrl.model)
-
-
-def _number(owner: str, name: str, value: Any, *, allow_none: bool = False, minimum: float = 0.0,
-            strict: bool = False) -> Any:
-    if value is None and allow_none:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InputError(f"{owner}.{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < minimum or (strict and v == minimum):
-        bound = f"> {minimum:g}" if strict else f">= {minimum:g}"
-        raise InputError(f"{owner}.{name} must be finite and {bound}, got {value!r}")
-    return v
 
 
 def _triple(owner: str, name: str, value: Any) -> tuple[float, float, float]:
@@ -585,25 +573,30 @@ def plant_dynamics(n_rotors: int, *, motors: bool, aerodynamics: bool, slew: boo
                        ["x", "u", "wind", "disturbance", "p"], ["xdot"], {"cse": True})
 
 
-def plant_rk4_step(n_rotors: int, dt: float, *, motors: bool, aerodynamics: bool, slew: bool) -> ca.Function:
+def plant_rk4_step(n_rotors: int, dt: float | None, *, motors: bool, aerodynamics: bool, slew: bool
+                   ) -> ca.Function:
     """One RK4 step of :func:`plant_dynamics` over ``dt`` [s] (quaternion re-normalised, rotor speeds kept
-    >= 0): ``(x, u, wind, disturbance, p) -> x_next``."""
+    >= 0): ``(x, u, wind, disturbance, p) -> x_next``; with ``dt`` None the step length is a sixth input ``h``
+    [s] (the latency predictor's steps, :mod:`controllers.latency`)."""
     f = plant_dynamics(n_rotors, motors=motors, aerodynamics=aerodynamics, slew=slew)
     nx = f.size1_in(0)
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", f.size1_in(1))
     wind, dist, p = ca.SX.sym("wind", 3), ca.SX.sym("disturbance", 6), ca.SX.sym("p", f.size1_in(4))
+    h = ca.SX.sym("h") if dt is None else dt
     k1 = f(x, u, wind, dist, p)
-    k2 = f(x + dt / 2 * k1, u, wind, dist, p)
-    k3 = f(x + dt / 2 * k2, u, wind, dist, p)
-    k4 = f(x + dt * k3, u, wind, dist, p)
-    xn = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    k2 = f(x + h / 2 * k1, u, wind, dist, p)
+    k3 = f(x + h / 2 * k2, u, wind, dist, p)
+    k4 = f(x + h * k3, u, wind, dist, p)
+    xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     q = xn[3:7]
     parts = [xn[0:3], q / ca.norm_2(q), xn[7:N_QUATERNION_STATES]]
     if nx > N_QUATERNION_STATES:
         parts.append(ca.fmax(xn[N_QUATERNION_STATES:], 0))
-    return ca.Function("plant_rk4_step", [x, u, wind, dist, p], [ca.vertcat(*parts)],
-                       ["x", "u", "wind", "disturbance", "p"], ["x_next"], {"cse": True})
+    ins, names = [x, u, wind, dist, p], ["x", "u", "wind", "disturbance", "p"]
+    if dt is None:
+        ins, names = [*ins, h], [*names, "h"]
+    return ca.Function("plant_rk4_step", ins, [ca.vertcat(*parts)], names, ["x_next"], {"cse": True})
 
 
 # ---------------------------------------------------------------------------------------------- sensors

@@ -44,8 +44,10 @@ INFLOW_FACTOR: float = 1.3
 """c_z of ``k_z = c_z b / R`` (module docstring)."""
 
 
-def _number(owner: str, name: str, value: Any, *, allow_none: bool = False, minimum: float = 0.0,
-            strict: bool = False) -> Any:
+def checked_number(owner: str, name: str, value: Any, *, allow_none: bool = False, minimum: float = 0.0,
+                   strict: bool = False) -> Any:
+    """``value`` as a float ``>= minimum`` (``>`` with ``strict``; None passes with ``allow_none``), else
+    InputError naming ``owner.name`` and the value (shared by the propulsion and plant dataclasses)."""
     if value is None and allow_none:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -70,11 +72,11 @@ class MotorDynamics:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "time_constant_up", _number("MotorDynamics", "time_constant_up [s]", self.time_constant_up))
+        set_(self, "time_constant_up", checked_number("MotorDynamics", "time_constant_up [s]", self.time_constant_up))
         set_(self, "time_constant_down",
-             _number("MotorDynamics", "time_constant_down [s]", self.time_constant_down))
-        set_(self, "slew_limit", _number("MotorDynamics", "slew_limit [rad/s^2]", self.slew_limit, allow_none=True,
-                                         strict=True))
+             checked_number("MotorDynamics", "time_constant_down [s]", self.time_constant_down))
+        set_(self, "slew_limit", checked_number("MotorDynamics", "slew_limit [rad/s^2]", self.slew_limit,
+                                                allow_none=True, strict=True))
         if (self.time_constant_up == 0) != (self.time_constant_down == 0):
             raise InputError("MotorDynamics: time_constant_up and time_constant_down must both be 0 (ideal motors) "
                              f"or both > 0, got {self.time_constant_up!r} and {self.time_constant_down!r}")
@@ -100,8 +102,9 @@ class RotorAerodynamics:
     inflow: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "rotor_drag", _number("RotorAerodynamics", "rotor_drag [kg/rad]", self.rotor_drag))
-        object.__setattr__(self, "inflow", _number("RotorAerodynamics", "inflow [kg/rad]", self.inflow))
+        object.__setattr__(self, "rotor_drag",
+                           checked_number("RotorAerodynamics", "rotor_drag [kg/rad]", self.rotor_drag))
+        object.__setattr__(self, "inflow", checked_number("RotorAerodynamics", "inflow [kg/rad]", self.inflow))
 
     @property
     def ideal(self) -> bool:
@@ -121,6 +124,6 @@ def estimated_rotor_radius(positions: np.ndarray) -> float:
 def scaled_rotor_aerodynamics(thrust_coefficient: float, rotor_radius: float) -> RotorAerodynamics:
     """Rotor drag and inflow from the thrust coefficient b [N s^2] and the rotor radius R [m]:
     ``k_d = c_d b / R``, ``k_z = c_z b / R`` (module docstring)."""
-    b = _number("scaled_rotor_aerodynamics", "thrust_coefficient [N s^2]", thrust_coefficient, strict=True)
-    r = _number("scaled_rotor_aerodynamics", "rotor_radius [m]", rotor_radius, strict=True)
+    b = checked_number("scaled_rotor_aerodynamics", "thrust_coefficient [N s^2]", thrust_coefficient, strict=True)
+    r = checked_number("scaled_rotor_aerodynamics", "rotor_radius [m]", rotor_radius, strict=True)
     return RotorAerodynamics(rotor_drag=ROTOR_DRAG_FACTOR * b / r, inflow=INFLOW_FACTOR * b / r)

@@ -325,9 +325,12 @@ def _realism_section(df: Any, out_dir: Path, label: str, load: float, wall: floa
         "applied at once: the runs of the table above), on the ideal plant with the **measured delay** (each "
         "command reaches the motors after the controller's actual wall-clock solve time on this machine; a solve "
         "longer than the period holds the previous command and the late one is dropped) and on the **realistic "
-        "plant** (`--plant realistic`: 30/60 ms motor lag, rotor drag and inflow, dispersed mass, inertia, centre "
-        "of gravity and rotor coefficients, noisy and 10 ms late sensors at 100 Hz; see `mrctrl/plant.py`) with "
-        f"the measured delay. Solve times are this machine's ({PAPER_WORKERS} runs in parallel on {_cores()} "
+        "plant** (`--plant realistic`: the airframe's 30/60 ms motor lag, rotor drag and inflow, dispersed mass, "
+        "inertia, centre of gravity and rotor coefficients, noisy and 10 ms late sensors at 100 Hz; see "
+        "`mrctrl/plant.py`) with the measured delay. Every controller predicts the measured state over the "
+        "sensor latency and its measured computation delay (`controllers.latency`), and on the realistic plant "
+        "the NMPC predicts with the airframe's motor lag (`MPCConfig.motor_model`). "
+        f"Solve times are this machine's ({PAPER_WORKERS} runs in parallel on {_cores()} "
         f"cores, 1-min load average {load:.1f} before the runs), so the IPOPT rows change with the machine, and "
         "so do, less, the realistic rows (their measured delay adds to the sensor latency and the motor lag).",
         "",
