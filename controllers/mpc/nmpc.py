@@ -242,7 +242,7 @@ class NMPC:
     def predict(self, state: Any, omega_squared: Any, disturbance: Any = None, wind: Any = None) -> np.ndarray:
         """The prediction model: Euler states (N+1, 12) from ``state`` (12 or 13) under inputs (N, n) omega^2
         (with a motor model, from the rotor speeds of :meth:`motor_estimate` at the last step)."""
-        x0 = self._euler_state(np.asarray(state, dtype=float).ravel())
+        x0 = self._model_state(np.asarray(state, dtype=float).ravel())
         U = np.atleast_2d(np.asarray(omega_squared, dtype=float)) / self.ocp.u_scale
         if U.shape[1] != self.ocp.nu:
             raise InputError(f"omega_squared must have {self.ocp.nu} columns, got shape {U.shape}")
@@ -281,7 +281,7 @@ class NMPC:
         return self._solve(float(t), state, disturbance, time.perf_counter())
 
     # ------------------------------------------------------------------ internals
-    def _euler_state(self, arr: np.ndarray) -> np.ndarray:
+    def _model_state(self, arr: np.ndarray) -> np.ndarray:
         """The model state (nx,) of a measurement: its Euler states and, with a motor model, this step's motor
         estimate."""
         if arr.shape == (N_QUATERNION_STATES,):
@@ -314,7 +314,7 @@ class NMPC:
                               "measured state is not finite (or has a zero quaternion)", d)
         if self._backend.whole_step:
             return self._solve_compiled(t, arr, d, start)
-        x0 = self._euler_state(arr)
+        x0 = self._model_state(arr)
         try:
             refs, acc = ocp.reference_trajectory(self._reference, t)
         except Exception as exc:  # a user reference object failing must not stop the loop
@@ -350,7 +350,7 @@ class NMPC:
         ocp = self.ocp
 
         def fail(status: MPCStatus, raw: str, message: str, sol: Any = None) -> MPCResult:
-            return self._fail(t, start, self._euler_state(state), status, raw, message, d, sol)
+            return self._fail(t, start, self._model_state(state), status, raw, message, d, sol)
 
         refs = acc = None
         if self._backend.external_reference:  # a user reference: sampled here, the rest compiled
@@ -370,13 +370,13 @@ class NMPC:
         try:
             sol = self._backend.step(t, state_in, d, self.wind, u_prev, self._plan, refs, acc)
         except Exception as exc:  # the loop boundary: report, fall back, never propagate (unless asked)
-            return self._recover(t, start, self._euler_state(state), d, MPCStatus.SOLVER_FAILED, "exception",
+            return self._recover(t, start, self._model_state(state), d, MPCStatus.SOLVER_FAILED, "exception",
                                  f"{type(exc).__name__}: {exc}", None, state_in)
         if not sol.status.usable:
-            return self._recover(t, start, self._euler_state(state), d, sol.status, sol.raw_status,
+            return self._recover(t, start, self._model_state(state), d, sol.status, sol.raw_status,
                                  f"RTI: {sol.raw_status}", sol, state_in)
         if not (np.all(np.isfinite(sol.U)) and np.all(np.isfinite(sol.X))):
-            return self._recover(t, start, self._euler_state(state), d, MPCStatus.SOLVER_FAILED, sol.raw_status,
+            return self._recover(t, start, self._model_state(state), d, MPCStatus.SOLVER_FAILED, sol.raw_status,
                                  "solver returned a non-finite solution", sol, state_in)
         return self._accept(t, start, sol, d)
 
