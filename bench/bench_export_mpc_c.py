@@ -95,6 +95,8 @@ def main() -> None:
     parser.add_argument("--cflags", default="-O2", help="CFLAGS of the C build (default -O2)")
     parser.add_argument("--out", type=Path, default=None, help="folder for the exports (default: a temp folder)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument("--motor-model", action="store_true",
+                        help="the NMPC with motor states (MPCConfig.motor_model: 18 states on the hexarotor)")
     args = parser.parse_args()
     missing = missing_build_tools()
     if missing:
@@ -107,7 +109,8 @@ def main() -> None:
     results = []
     for N in (int(h) for h in args.horizons.split(",")):
         t0 = time.perf_counter()
-        mpc = NMPC(af, horizon=N, dt=DT, reference=FigureEight(), control_period=PERIOD, observer=True, recovery=())
+        mpc = NMPC(af, horizon=N, dt=DT, reference=FigureEight(), control_period=PERIOD, observer=True, recovery=(),
+                   motor_model=args.motor_model)
         nmpc_s = time.perf_counter() - t0
         t0 = time.perf_counter()
         export = export_mpc_c(mpc, root / f"N{N}", check_duration=duration, check_wind=GUST)
