@@ -141,3 +141,17 @@ def test_slow_motors_defeat_the_nmpc_without_the_model_and_not_with_it():
             late[model] = float(err[res.simulation.t >= 1.0].max()) if res.metrics.outcome == "completed" \
                 else math.inf
         assert late[True] < 0.2 and late[False] > 0.2, (af.name, late)
+
+
+def test_an_odd_number_of_states_takes_hpipm():
+    """A flat pentarotor with motor states has 17 states: riccati.c holds state columns in pairs, so the step
+    solves its QPs by HPIPM alone, and succeeds."""
+    from mrctrl.airframe import airframe_from_layout
+    from mrctrl.geometry import Layout
+
+    lay = Layout(chi_deg=(90, 162, 234, 306, 18), arm_length=0.275, spins=(1, -1, 1, -1, 1))
+    penta = airframe_from_layout(lay, name="penta", **airframes._vehicle_params(mass=1.5))
+    mpc = NMPC(penta, reference=Hover(), motor_model=True)
+    assert mpc.ocp.nx == 17 and mpc._backend.qp_path == "hpipm"
+    r = mpc.step(0.0, np.array([0.1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.0]))
+    assert r.status is MPCStatus.SUCCESS and r.raw_status.startswith("hpipm")

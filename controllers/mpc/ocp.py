@@ -164,15 +164,6 @@ class TrackingOCP:
         return ca.Function("rk4_motor_step", [x, u, wind, dist], [ca.vertcat(xb, z)],
                            ["x", "u", "wind", "disturbance"], ["x_next"], {"cse": True})
 
-    def model_states(self, states: Any, motor: Any) -> Any:
-        """Euler states (M, 12) with the motor states (M, n) appended when the model has them (numpy or
-        CasADi); ``motor`` None with a motor model is an error."""
-        if not self.n_motor:
-            return states
-        if isinstance(states, np.ndarray):
-            return np.hstack([states, np.broadcast_to(np.asarray(motor, dtype=float), (states.shape[0], self.n_motor))])
-        return ca.horzcat(states, motor)
-
     def state_targets(self, targets: Any, u_ref: Any) -> Any:
         """The target states (N+1, nx): the Euler targets (N+1, 12) and, with motor states, the target inputs
         (N, n) as their targets (the last one held at node N)."""

@@ -363,10 +363,8 @@ class StructuredRTI:
 
     def __init__(self, ocp: TrackingOCP, target: TargetGenerator, reference: Any, qp_path: str = "active-set") -> None:
         cfg = ocp.config
-        self.qp_path = _checked_qp_path(qp_path)
-        if ocp.nx % 2 and self.qp_path != "hpipm":  # riccati.c holds state columns as pairs
-            self.qp_path = "hpipm"
         self.ocp = ocp
+        self.qp_path = self._qp_path(qp_path)
         self.target = target
         self.N, self.nx, self.nu = ocp.N, ocp.nx, ocp.nu
         self.max_iterations = cfg.iteration_limit
@@ -398,12 +396,16 @@ class StructuredRTI:
         self.set_reference(reference)
 
     # ------------------------------------------------------------------ building
+    def _qp_path(self, qp_path: str) -> str:
+        """``qp_path`` checked; HPIPM alone when the OCP has an odd number of states (riccati.c holds state
+        columns as pairs of lanes: an odd rotor count with motor states)."""
+        path = _checked_qp_path(qp_path)
+        return "hpipm" if self.ocp.nx % 2 else path
+
     def use_qp_path(self, qp_path: str, reference: Any) -> None:
         """Solve the QP along ``qp_path`` (:data:`QP_PATHS`) from now on: the compiled steps are built (or loaded
         from the cache) again, for ``reference``."""
-        self.qp_path = _checked_qp_path(qp_path)
-        if self.ocp.nx % 2 and self.qp_path != "hpipm":
-            self.qp_path = "hpipm"
+        self.qp_path = self._qp_path(qp_path)
         self._functions.clear()
         self.set_reference(reference)
 
