@@ -64,6 +64,7 @@ from .errors import InputError
 from .geometry import movement_matrix_from_geometry
 from .propulsion import MotorDynamics, RotorAerodynamics
 from .propulsion import checked_number as _number
+from .protocols import Telemetry
 from .tomlfile import read_toml
 
 _SQRT_EPS = 1e-3  # rad/s: the model's smoothing of sqrt(u) at a stopped rotor (mrctrl.model)
@@ -113,7 +114,10 @@ class Dispersion:
 @dataclass(frozen=True)
 class SensorModel:
     """What the controller sees: noise and bias sigmas per state group, ``rate`` [Hz] (None: sampled at every
-    control step) and ``latency`` [s] (module docstring)."""
+    control step) and ``latency`` [s] (module docstring); and the telemetry a controller may ask for
+    (:class:`mrctrl.protocols.Telemetry`, sampled like the state): rotor speeds with white noise of
+    ``rotor_speed`` times omega_max (an ESC's speed report), the accelerometer's specific force in B with white
+    noise of ``accelerometer`` [m/s^2]."""
 
     position: float = 0.0
     attitude: float = 0.0
@@ -125,8 +129,13 @@ class SensorModel:
     rates_bias: float = 0.0
     rate: float | None = None
     latency: float = 0.0
+    rotor_speed: float = 0.0
+    accelerometer: float = 0.0
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "rotor_speed", _number("SensorModel", "rotor_speed [fraction of omega_max]",
+                                                        self.rotor_speed))
+        object.__setattr__(self, "accelerometer", _number("SensorModel", "accelerometer [m/s^2]", self.accelerometer))
         units = {"position": "m", "attitude": "rad", "velocity": "m/s", "rates": "rad/s"}
         for group, unit in units.items():
             for name in (group, f"{group}_bias"):
@@ -247,7 +256,7 @@ REALISTIC = PlantModel(
     dispersion=Dispersion(mass=0.02, inertia=0.10, cog_offset_relative=(0.005 / 0.275, 0.005 / 0.275, 0.010 / 0.275),
                           thrust=0.05, drag=0.10),
     sensors=SensorModel(position=0.01, attitude=0.005, velocity=0.03, rates=0.015, rates_bias=0.005, rate=100.0,
-                        latency=0.010),
+                        latency=0.010, rotor_speed=0.005, accelerometer=0.35),
 )
 
 PLANTS: dict[str, PlantModel] = {"ideal": PlantModel(), "realistic": REALISTIC}
@@ -269,6 +278,9 @@ REALISTIC_PROVENANCE: dict[str, str] = {
     "sensors rates = 0.015 rad/s, bias 0.005 rad/s": "PX4 EKF2_GYR_NOISE; residual bias engineering (Gazebo "
                                                      "turn-on bias sigma 0.0087 rad/s before calibration)",
     "sensors rate = 100 Hz, latency = 10 ms": "PX4 EKF2_PREDICT_US = 10 ms",
+    "sensors rotor_speed = 0.5 % of omega_max": "engineering (ESC eRPM telemetry: a few rpm of quantisation and "
+                                                "jitter at several thousand rpm)",
+    "sensors accelerometer = 0.35 m/s^2": "PX4 EKF2_ACC_NOISE",
 }
 """Where each value of the ``realistic`` preset comes from (full notes: the module docstring)."""
 
@@ -626,19 +638,44 @@ class Sensors:
         self.bias = {g: getattr(model, f"{g}_bias") * rng.standard_normal(3)
                      for g in ("position", "attitude", "velocity", "rates")}
         self._sample: tuple[int, np.ndarray] | None = None
+        # the telemetry's noise from its own stream: asking for it leaves the state measurements as they were
+        self._telemetry_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x74656C65]))  # "tele"
 
-    def measure(self, states: np.ndarray, k: int, dt: float) -> np.ndarray:
-        """The measured 13-state at plant step ``k``."""
+    def sample_index(self, k: int, dt: float) -> int:
+        """The plant step whose state the controller sees at plant step ``k`` (sampling and latency)."""
         m = self.model
-        if m.ideal:
-            return states[k, :N_QUATERNION_STATES].copy()
         t = k * dt - m.latency
         if m.rate is None:
             j = int(math.floor(t / dt + 1e-9))
         else:
             period = 1.0 / m.rate
             j = int(math.floor(math.floor(t / period + 1e-9) * period / dt + 1e-9))
-        j = min(max(j, 0), k)
+        return min(max(j, 0), k)
+
+    def telemetry(self, states: np.ndarray, inputs: np.ndarray, k: int, dt: float, omega_max: float) -> Telemetry:
+        """The rotor speeds [rad/s] and the specific force in B [m/s^2] of the sample the controller sees at plant
+        step ``k`` (:meth:`sample_index`), with their noise: the rotor-speed states of a plant with motor
+        dynamics (else the square root of the applied command), and ``R^T (dv/dt + g e3)`` from the velocity
+        difference of the step before."""
+        m, rng = self.model, self._telemetry_rng
+        j = self.sample_index(k, dt)
+        x = states[j]
+        if states.shape[1] > N_QUATERNION_STATES:
+            speeds = np.array(x[N_QUATERNION_STATES:], dtype=float)
+        else:
+            speeds = np.sqrt(np.maximum(inputs[max(j - 1, 0)], 0.0))
+        speeds = np.maximum(speeds + m.rotor_speed * omega_max * rng.standard_normal(speeds.size), 0.0)
+        acc = (states[j, 7:10] - states[j - 1, 7:10]) / dt if j > 0 else np.zeros(3)
+        R = np.asarray(quaternion_to_rotation(x[3:7]), dtype=float)
+        force = R.T @ (acc + np.array([0.0, 0.0, GRAVITY])) + m.accelerometer * rng.standard_normal(3)
+        return Telemetry(t=j * dt, rotor_speed=speeds, specific_force=force)
+
+    def measure(self, states: np.ndarray, k: int, dt: float) -> np.ndarray:
+        """The measured 13-state at plant step ``k``."""
+        m = self.model
+        if m.ideal:
+            return states[k, :N_QUATERNION_STATES].copy()
+        j = self.sample_index(k, dt)
         if self._sample is None or self._sample[0] != j:
             self._sample = (j, self._noisy(states[j, :N_QUATERNION_STATES]))
         return self._sample[1].copy()

@@ -3,6 +3,7 @@ importing them (``controllers`` plugs in from above; nothing here imports it).""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -18,6 +19,20 @@ class ControlOutput(Protocol):
     """
 
     omega_squared: np.ndarray
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """What a vehicle reports besides its state estimate, sampled with it (:class:`mrctrl.plant.SensorModel`):
+    ``t`` [s] the sample's time, ``rotor_speed`` (n,) [rad/s] the measured rotor speeds, ``specific_force`` (3,)
+    [m/s^2] the accelerometer's reading in B (acceleration minus gravity, FLU: +9.81 on Z at rest).
+
+    :func:`mrctrl.simulate` hands it to a controller that has ``observe_telemetry(t, telemetry)`` (called before
+    each ``step``), e.g. the INDI inner loop of :mod:`controllers.indi`."""
+
+    t: float
+    rotor_speed: np.ndarray
+    specific_force: np.ndarray
 
 
 @runtime_checkable

@@ -893,6 +893,7 @@ def simulate(
             law.store_state(c_end, inputs[max(last - 1, 0)])
     elif controller is not None:
         chunk = min(per, _BLOCK)
+        observe = getattr(controller, "observe_telemetry", None)  # a controller that asks for rotor speeds
         states[0, :N_QUATERNION_STATES] = x
         current: np.ndarray | None = None
         pending: list[tuple[int, np.ndarray]] = []
@@ -900,6 +901,8 @@ def simulate(
         while k0 < steps:
             k = min(per, steps - k0)
             meas = sensors.measure(states, k0, dt)
+            if observe is not None:
+                observe(float(t[k0]), sensors.telemetry(states, inputs, k0, dt, airframe.omega_max))
             start = time.perf_counter()
             try:
                 out = controller.step(float(t[k0]), meas)

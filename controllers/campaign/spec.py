@@ -72,7 +72,8 @@ AIRFRAME_KEYS: tuple[str, ...] = ("preset", "file", "tilt", "scheme", "configura
 """The keys of an ``[[airframes]]`` entry."""
 AXES: tuple[str, ...] = ("airframe", "plant", "delay", "controller", "trajectory", "gust", "seed")
 """The axes of the product, outermost first (also the table's axis columns and the ``[[exclude]]`` keys)."""
-CONTROLLER_NAMES: tuple[str, ...] = ("mpc", *(f"mpc:{s}" for s in SOLVER_NAMES), "lqr", "se3")
+CONTROLLER_NAMES: tuple[str, ...] = ("mpc", *(f"mpc:{s}" for s in SOLVER_NAMES), "lqr", "se3", "lqr+indi",
+                                     "se3+indi")
 """The accepted ``controllers`` entries."""
 
 

@@ -28,6 +28,13 @@ class FailoverController:
         self.notes = tuple(dict.fromkeys([*notes, *own]))
         self.active = healthy
 
+    def observe_telemetry(self, t: float, telemetry: Any) -> None:
+        """Hand the telemetry to every controller that takes it (the one active next needs its filters warm)."""
+        for _, controller in self.stages:
+            observe = getattr(controller, "observe_telemetry", None)
+            if observe is not None:
+                observe(t, telemetry)
+
     def step(self, t: float, state: Any) -> Any:
         """The step of the controller active at ``t`` (the last whose switch time has come)."""
         for start, controller in self.stages:

@@ -25,13 +25,17 @@ from mrctrl.validation import finite, positive
 from mrctrl.wind import parse_wind_spec
 
 from ..geometric import GeometricController
+from ..indi import INDIController
 from ..latency import LatencyConfig
 from ..lqr import LQRController
 from ..mpc.config import SOLVER_NAMES, MPCWeights, motor_model_default
 from ..mpc.nmpc import NMPC
+from ..observer import ObserverConfig
 
 TRAJECTORIES: tuple[str, ...] = tuple(REFERENCES)
-CONTROLLERS: tuple[str, ...] = ("mpc", "lqr", "se3")
+CONTROLLERS: tuple[str, ...] = ("mpc", "lqr", "se3", "lqr+indi", "se3+indi")
+"""``+indi``: the baseline with the INDI attitude inner loop (:mod:`controllers.indi`; its observer estimates the
+force only, INDI measures the torque)."""
 
 
 def _default_airframe() -> Airframe:
@@ -50,7 +54,8 @@ class TrackingScenario:
         gust: wind spec of :func:`mrctrl.wind.parse_wind_spec` (``none``, ``steady:..``, ``1cos:..``,
             ``dryden:..``, joined by ``+``).
         seed: seed of the stochastic wind and of the sensor noise.
-        controller: ``"mpc"``, ``"lqr"`` or ``"se3"`` (:mod:`controllers.geometric`).  solver: the MPC solver
+        controller: ``"mpc"``, ``"lqr"`` or ``"se3"`` (:mod:`controllers.geometric`), ``"lqr+indi"`` or
+            ``"se3+indi"`` (with the INDI inner loop, :mod:`controllers.indi`).  solver: the MPC solver
             (:data:`SOLVER_NAMES`).
         airframe: the vehicle (default: the paper's Hexa X).
         duration: simulated time [s]; None = the reference's suggested duration.
@@ -187,15 +192,23 @@ class TrackingScenario:
         config = LatencyConfig(sensor_latency=self.effective_plant().sensors.latency, computation_delay=computation)
         return config if config.active else None
 
-    def _controller_for(self, airframe: Airframe, reference: Any) -> NMPC | LQRController | GeometricController:
+    def _controller_for(self, airframe: Airframe, reference: Any) -> Any:
         threshold = self.authority_threshold
         latency = self.latency()
-        if self.controller == "lqr":
-            return LQRController(airframe, reference, period=self.lqr_period, observer=self.observer,
-                                 authority_threshold=threshold, latency=latency)
-        if self.controller == "se3":
-            return GeometricController(airframe, reference, period=self.lqr_period, observer=self.observer,
+        base, _, inner = self.controller.partition("+")
+        observer: Any = self.observer
+        if inner == "indi" and self.observer:
+            observer = ObserverConfig(estimate_torque=False)  # INDI measures the torque
+        if base == "lqr":
+            outer: Any = LQRController(airframe, reference, period=self.lqr_period, observer=observer,
                                        authority_threshold=threshold, latency=latency)
+        elif base == "se3":
+            outer = GeometricController(airframe, reference, period=self.lqr_period, observer=observer,
+                                        authority_threshold=threshold, latency=latency)
+        else:
+            outer = None
+        if outer is not None:
+            return INDIController(outer) if inner == "indi" else outer
         return NMPC(airframe, horizon=self.horizon, dt=self.dt, reference=reference, solver=self.solver,
                     weights=self.weights, observer=self.observer, control_period=self.mpc_period,
                     authority_threshold=threshold, latency=latency, motor_model=self.uses_motor_model)

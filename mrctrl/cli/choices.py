@@ -11,7 +11,7 @@ PRESETS: tuple[str, ...] = ("default", "hexa_x", "hexa_plus", "quad_x", "quad_pl
 TRAJECTORIES: tuple[str, ...] = ("hover", "step", "circle", "figure8", "lateral")
 """controllers.tracking.TRAJECTORIES (mrctrl.references.REFERENCES)"""
 
-CONTROLLERS: tuple[str, ...] = ("mpc", "lqr", "se3")
+CONTROLLERS: tuple[str, ...] = ("mpc", "lqr", "se3", "lqr+indi", "se3+indi")
 """controllers.tracking.CONTROLLERS"""
 
 SOLVER_NAMES: tuple[str, ...] = ("fast", "rti", "rti-dense", "ipopt", "sqp", "fatrop")
