@@ -155,7 +155,8 @@ def test_saturation_time_deadline_misses_and_fallbacks_on_synthetic_data():
     ("kwargs", "match"),
     [
         (dict(trajectory="spiral"), r"trajectory must be one of .*figure8.*got 'spiral'"),
-        (dict(controller="pid"), r"controller must be one of \('mpc', 'lqr', 'se3'\), got 'pid'"),
+        (dict(controller="pid"), r"controller must be one of \('mpc', 'lqr', 'se3', 'lqr\+indi', 'se3\+indi'\), "
+                                 r"got 'pid'"),
         (dict(gust="breeze:3"), r"breeze"),
         (dict(duration=-1.0), r"duration \[s\] must be > 0, got -1.0"),
         (dict(sensor_noise=float("nan")), r"sensor_noise must be finite, got nan"),
