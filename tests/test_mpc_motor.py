@@ -155,3 +155,21 @@ def test_an_odd_number_of_states_takes_hpipm():
     assert mpc.ocp.nx == 17 and mpc._backend.qp_path == "hpipm"
     r = mpc.step(0.0, np.array([0.1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.0]))
     assert r.status is MPCStatus.SUCCESS and r.raw_status.startswith("hpipm")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("af", [airframes.default(), HEXA], ids=["flat", "tangential"])
+def test_on_the_realistic_plant_the_nmpc_beats_both_baselines(af):
+    """The README's and bench/README.md's claim in small: on the realistic plant in moderate Dryden turbulence
+    (seeds 0-2, 6 s of the figure-eight) the NMPC's median RMSE is below 0.8x the better of SE(3) and the LQR,
+    and its worst run below their best median (the 20-seed campaign: 0.48-0.70x)."""
+    rmse = {}
+    for controller in ("mpc", "se3", "lqr"):
+        runs = [run_scenario(TrackingScenario(trajectory="figure8", duration=6.0, gust="dryden:moderate", seed=s,
+                                              controller=controller, airframe=af, plant="realistic"))
+                for s in range(3)]
+        assert all(r.metrics.outcome == "completed" for r in runs), controller
+        rmse[controller] = [r.metrics.position_rmse for r in runs]
+    best = min(np.median(rmse["se3"]), np.median(rmse["lqr"]))
+    assert np.median(rmse["mpc"]) < 0.8 * best, rmse
+    assert max(rmse["mpc"]) < best, rmse
