@@ -108,7 +108,21 @@ class MrctrlAdapter:
 
         return build_model(getattr(airframes, MrctrlAdapter.AIRFRAME)()).dynamics
 
-    def __init__(self, horizon: int, idle_speed_fraction: float = 0.1) -> None:
+    @staticmethod
+    def discrete_motor_dynamics(prob: dict[str, Any]) -> Any:
+        """With ``MPCConfig.motor_model``: mrctrl's shooting step with motor states ``(x[12 + n], u[n] = omega^2,
+        wind[3], disturbance[6]) -> x_next`` (:meth:`mrctrl.model.Model.motor_rk4_step`: the lag solved exactly),
+        built with whatever casadi is imported; acados takes it as its DISCRETE dynamics, so both sides
+        integrate alike (acados' ERK would integrate the lag by RK4)."""
+        sys.path.insert(0, str(REPO))
+        from mrctrl import airframes
+        from mrctrl.model import build_model
+
+        model = build_model(getattr(airframes, MrctrlAdapter.AIRFRAME)())
+        return model.motor_rk4_step(float(prob["dt"]), int(prob["substeps"]), float(prob["motor_tau"]),
+                                    float(prob["u_scale"]))
+
+    def __init__(self, horizon: int, idle_speed_fraction: float = 0.1, motor_model: bool = False) -> None:
         sys.path.insert(0, str(REPO))
         from controllers.mpc import NMPC
         from mrctrl import airframes
@@ -117,7 +131,8 @@ class MrctrlAdapter:
         self.airframe = getattr(airframes, self.AIRFRAME)()
         self.reference = FigureEight()
         self.nmpc = NMPC(self.airframe, horizon=horizon, dt=DT, reference=self.reference, solver="fast",
-                         control_period=PERIOD, observer=True, idle_speed_fraction=idle_speed_fraction)
+                         control_period=PERIOD, observer=True, idle_speed_fraction=idle_speed_fraction,
+                         motor_model=motor_model)
 
     def problem(self) -> dict[str, Any]:
         """The OCP data (public attributes of ``NMPC.ocp``); inputs normalised by ``u_scale`` = omega_max^2."""
@@ -128,6 +143,7 @@ class MrctrlAdapter:
             "P": np.asarray(ocp.P, float), "u_lower": np.asarray(ocp.bounds.u_lower, float),
             "u_upper": np.asarray(ocp.bounds.u_upper, float), "u_scale": float(ocp.u_scale),
             "wind": np.asarray(self.nmpc.wind, float), "period": float(self.nmpc.period),
+            "n_motor": int(ocp.n_motor), "motor_tau": float(ocp.motor_time_constant or 0.0),
         }
 
     def dynamics_samples(self, count: int, seed: int = 0) -> dict[str, np.ndarray]:
@@ -139,7 +155,11 @@ class MrctrlAdapter:
         u = rng.uniform(ocp.bounds.u_lower, ocp.bounds.u_upper, (count, ocp.nu)) * ocp.u_scale
         wind = rng.normal(0.0, 2.0, (count, 3))
         dist = rng.normal(0.0, 1.0, (count, 6))
-        f = ocp.model.dynamics
+        if ocp.n_motor:  # the discrete step (x_next), what acados then integrates with
+            x[:, 12:] = rng.uniform(ocp.bounds.u_lower, ocp.bounds.u_upper, (count, ocp.nu))
+            f = ocp.rk4
+        else:
+            f = ocp.model.dynamics
         xdot = np.array([np.asarray(f(x[i], u[i], wind[i], dist[i])).ravel() for i in range(count)])
         return {"x": x, "u": u, "wind": wind, "dist": dist, "xdot": xdot}
 
@@ -173,15 +193,16 @@ class MrctrlAdapter:
         return {k: np.array(v) for k, v in rec.items()}
 
     def targets(self, ts: np.ndarray, ds: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """Target states (M, N+1, 12), normalised target inputs (M, N, n) and the median time [s] of one
+        """Target states (M, N+1, nx), normalised target inputs (M, N, n) and the median time [s] of one
         ``NMPC.target_trajectory`` call (reference sampling + target generation, part of the mrctrl step)."""
         refs, urefs, times = [], [], []
         for t, d in zip(ts, ds, strict=True):
             t0 = time.perf_counter()
             r, u = self.nmpc.target_trajectory(float(t), d)
             times.append(time.perf_counter() - t0)
-            refs.append(r)
-            urefs.append(u / self.nmpc.ocp.u_scale)
+            u_n = u / self.nmpc.ocp.u_scale
+            refs.append(self.nmpc.ocp.state_targets(r, u_n))  # with motor states: their targets too
+            urefs.append(u_n)
         return np.array(refs), np.array(urefs), float(np.median(times))
 
     def replay(self, ts: np.ndarray, states: np.ndarray, ds: np.ndarray, start: int = 0, stop: int | None = None
@@ -209,7 +230,7 @@ class MrctrlAdapter:
             res = nmpc.solve(float(ts[j]), states[j], ds[j])
             wall[k] = time.perf_counter() - t0
             u[k] = res.omega_squared / scale
-            x0[k] = res.predicted_states[0]
+            x0[k] = np.concatenate([res.predicted_states[0], nmpc._z])  # with motor states: this step's estimate
             backend[k] = res.solver_time
             ok[k] = not res.fallback
             plan = res.predicted_inputs / scale
@@ -327,7 +348,8 @@ class AcadosRTI:
         self.N, self.nx, self.nu, self.dt = N, nx, nu, float(prob["dt"])
         self.u_lower, self.u_upper = np.asarray(prob["u_lower"]), np.asarray(prob["u_upper"])
         self.wind = np.asarray(prob["wind"])
-        dyn = MrctrlAdapter.continuous_dynamics()
+        motor = int(prob.get("n_motor", 0)) > 0
+        dyn = MrctrlAdapter.discrete_motor_dynamics(prob) if motor else MrctrlAdapter.continuous_dynamics()
         self.dynamics = dyn
         x = ca.SX.sym("x", nx)
         u = ca.SX.sym("u_normalised", nu)
@@ -335,10 +357,13 @@ class AcadosRTI:
         xdot = ca.SX.sym("xdot", nx)
         f = dyn(x, u * float(prob["u_scale"]), p[0:3], p[3:9])
         model = AcadosModel()
-        model.name = f"mrctrl_bench_n{N}"
+        model.name = f"mrctrl_bench_n{N}{'_motor' if motor else ''}"
         model.x, model.u, model.p, model.xdot = x, u, p, xdot
-        model.f_expl_expr = f
-        model.f_impl_expr = xdot - f
+        if motor:
+            model.disc_dyn_expr = f  # x_next
+        else:
+            model.f_expl_expr = f
+            model.f_impl_expr = xdot - f
 
         ocp = AcadosOcp()
         ocp.model = model
@@ -365,9 +390,12 @@ class AcadosRTI:
         opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
         opts.qp_solver_cond_N = N if cond_n is None else min(int(cond_n), N)
         opts.hessian_approx = "GAUSS_NEWTON"
-        opts.integrator_type = "ERK"
-        opts.sim_method_num_stages = 4  # classical RK4, as mrctrl's rk4_step
-        opts.sim_method_num_steps = int(prob["substeps"])
+        if motor:
+            opts.integrator_type = "DISCRETE"
+        else:
+            opts.integrator_type = "ERK"
+            opts.sim_method_num_stages = 4  # classical RK4, as mrctrl's rk4_step
+            opts.sim_method_num_steps = int(prob["substeps"])
         opts.qp_solver_iter_max = 100
         opts.qp_solver_tol_stat = opts.qp_solver_tol_eq = opts.qp_solver_tol_ineq = opts.qp_solver_tol_comp = qp_tol
         opts.print_level = 0
@@ -435,7 +463,7 @@ class AcadosRTI:
             # iterates drift apart and the agreement column shows it
             if plan is None or not (0.0 <= t - plan[0] < N * dt):
                 X = np.tile(x0, (N + 1, 1))
-                X[:, 6:] = 0.0
+                X[:, 6:12] = 0.0  # at rest; motor states (if any) at the estimate
                 U = urefs[j].copy()
             else:
                 tau = (t - plan[0]) / dt + steps
@@ -584,7 +612,7 @@ def _run(args: argparse.Namespace, venv: Path, horizons: list[int], work: Path) 
     try:
         for N in horizons:
             print(f"N = {N}: mrctrl closed loop ({args.duration:g} s) ...", flush=True)
-            side = MrctrlAdapter(N, args.idle_speed_fraction)
+            side = MrctrlAdapter(N, args.idle_speed_fraction, args.motor_model)
             rec = side.closed_loop(args.duration, args.gust)
             refs, urefs, target_s = side.targets(rec["t"], rec["d"])
             first = side.replay(rec["t"], rec["state"], rec["d"])
@@ -708,6 +736,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="NMPC idle_speed_fraction (default 0.1, NMPC's; about 0.65 makes the lower input bound "
                         "active, which checks that both solvers treat the bounds alike)")
     p.add_argument("--wrapper", choices=("cython", "ctypes"), default="cython", help="acados Python wrapper")
+    p.add_argument("--motor-model", action="store_true",
+                   help="the OCP with motor states (MPCConfig.motor_model: 18 states; acados takes mrctrl's "
+                        "discrete step with the exact lag as DISCRETE dynamics)")
     p.add_argument("--qp-tol", type=float, default=1e-12,
                    help="HPIPM tolerances (stat, eq, ineq, comp); default %(default)s, so that both take the same "
                         "iterate (DAQP is exact); 1e-9 costs the same iterations here")

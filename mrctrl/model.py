@@ -36,6 +36,7 @@ from .conventions import (
 )
 from .errors import InputError
 from .geometry import movement_matrix_from_geometry
+from .propulsion import first_order_step
 
 _SQRT_EPS = 1e-3  # rad/s, smoothing of Omega = sqrt(u) in the gyroscopic term
 _QUAT_STABILISATION = 1.0  # 1/s, pulls |q| back to 1 in the continuous model (no effect on unit q)
@@ -142,6 +143,35 @@ class Model:
                 "rk4_step", [x, u, wind, dist], [xk], ["x", "u", "wind", "disturbance"], ["x_next"], _CSE
             )
         return self._steps[key]
+
+
+    def motor_rk4_step(self, dt: float, substeps: int, time_constant: float, u_scale: float) -> ca.Function:
+        """The Euler model with first-order motor states (the NMPC's ``MPCConfig.motor_model``): ``(x (12 + n),
+        u_c (n) [rad^2/s^2], wind, disturbance) -> x_next``, with ``x[12:]`` the rotors' omega^2 / ``u_scale``
+        following the command as ``dz/dt = (u_c / u_scale - z) / time_constant`` [s]. Over each of the
+        ``substeps`` steps of ``dt`` [s] the lag is solved exactly, ``z(s) = c + (z_0 - c) exp(-s / tau)``, and the
+        rigid body integrated by RK4 with z(s) at its stages."""
+        if not (np.isfinite(time_constant) and time_constant > 0):
+            raise InputError(f"time_constant must be > 0 s, got {time_constant!r}")
+        n = self.n_rotors
+        f = self.dynamics
+        x = ca.SX.sym("x", N_EULER_STATES + n)
+        u = ca.SX.sym("u", n)
+        wind, dist = ca.SX.sym("wind", 3), ca.SX.sym("disturbance", 6)
+        uc = u / float(u_scale)
+        h = float(dt) / int(substeps)
+        tau = float(time_constant)
+        xb, z = x[:N_EULER_STATES], x[N_EULER_STATES:]
+        for _ in range(int(substeps)):
+            z_mid, z_end = first_order_step(z, uc, h / 2, tau), first_order_step(z, uc, h, tau)
+            k1 = f(xb, z * u_scale, wind, dist)
+            k2 = f(xb + h / 2 * k1, z_mid * u_scale, wind, dist)
+            k3 = f(xb + h / 2 * k2, z_mid * u_scale, wind, dist)
+            k4 = f(xb + h * k3, z_end * u_scale, wind, dist)
+            xb = xb + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            z = z_end
+        return ca.Function("rk4_motor_step", [x, u, wind, dist], [ca.vertcat(xb, z)],
+                           ["x", "u", "wind", "disturbance"], ["x_next"], _CSE)
 
 
 def build_model(airframe: Airframe) -> Model:

@@ -112,6 +112,12 @@ class RotorAerodynamics:
         return self.rotor_drag == 0 and self.inflow == 0
 
 
+def first_order_step(value: Any, target: Any, h: float, tau: float) -> Any:
+    """``value`` after ``h`` [s] of the first-order lag ``d value / dt = (target - value) / tau`` toward a constant
+    ``target`` (the exact solution; numpy arrays or CasADi expressions): the motor states of the NMPC's model."""
+    return target + (value - target) * math.exp(-float(h) / float(tau))
+
+
 def estimated_rotor_radius(positions: np.ndarray) -> float:
     """Rotor radius [m] estimated from the rotor hub positions (3, n) in B [m]: ``ROTOR_RADIUS_FRACTION`` of the
     smallest hub-to-hub distance (module docstring)."""

@@ -27,15 +27,14 @@ Motor dynamics (``MPCConfig.motor_model``)
     input is the *commanded* ``u_c / u_max``: ``dz/dt = (u_c - z) / tau`` with ``tau`` the mean of the up and
     down time constants (a first-order lag in omega^2, the linearisation of the lag in omega about any speed),
     and the thrust and torques come from z. Over a shooting interval the lag is solved exactly
-    (:func:`motor_step`: ``z(s) = u_c + (z_0 - u_c) exp(-s / tau)``) and the rigid body integrated by RK4 with
-    z(s) at its stages. The motor states are weighted like the inputs (``MPCWeights.input`` on
+    (``z(s) = u_c + (z_0 - u_c) exp(-s / tau)``) and the rigid body integrated by RK4 with z(s) at its stages
+    (:meth:`mrctrl.model.Model.motor_rk4_step`). The motor states are weighted like the inputs (``MPCWeights.input`` on
     ``(z - u_ref)^2``) and tracked to the target inputs; the NMPC estimates them from the commands it sent
     (:meth:`~controllers.mpc.nmpc.NMPC.motor_estimate`).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,17 +46,16 @@ from mrctrl.airframe import Airframe
 from mrctrl.conventions import N_EULER_STATES
 from mrctrl.errors import InputError, NoHoverError
 from mrctrl.model import Model, build_model
+from mrctrl.propulsion import first_order_step
 from mrctrl.references import reference_states
 from mrctrl.trim import hover_trim
 
 from .config import MPCConfig
 
+motor_step = first_order_step
+"""The motor states' exact lag over ``h`` [s] (:func:`mrctrl.propulsion.first_order_step`)."""
 
-def motor_step(z: Any, u_command: Any, h: float, tau: float) -> Any:
-    """Normalised squared rotor speeds after ``h`` [s] of the lag ``dz/dt = (u_c - z) / tau`` toward the constant
-    command (the exact solution; numpy arrays or CasADi expressions)."""
-    decay = math.exp(-float(h) / float(tau))
-    return u_command + (z - u_command) * decay
+
 
 JACOBIAN_FLOOR_FRACTION = 0.05
 """Rotor speed (fraction of omega_max) below which the stage Jacobians are held at their value there."""
@@ -114,7 +112,7 @@ class TrackingOCP:
         self.bounds = Bounds(lo / self.u_scale, hi / self.u_scale,
                              None if config.max_tilt_deg is None else float(np.radians(config.max_tilt_deg)))
         self.rk4 = self.model.rk4_step(config.dt, config.substeps, attitude="euler") if not self.n_motor else \
-            self._motor_rk4(config.dt, config.substeps)
+            self.model.motor_rk4_step(config.dt, config.substeps, self.motor_time_constant, self.u_scale)
 
         x = ca.SX.sym("x", self.nx)
         un = ca.SX.sym("u_normalised", self.nu)
@@ -141,28 +139,6 @@ class TrackingOCP:
         self.Q = np.concatenate([w.state_diagonal(), np.full(self.n_motor, w.input)])
         self.R = np.full(self.nu, w.input)
         self.P = self._terminal_weight()
-
-    def _motor_rk4(self, dt: float, substeps: int) -> ca.Function:
-        """The shooting step with motor states (module docstring): ``(x (12 + n), u_c (n) [rad^2/s^2], wind,
-        disturbance) -> x_next``; the lag solved exactly, the rigid body by RK4 at the lag's values."""
-        n, tau, scale = self.nu, float(self.motor_time_constant), self.u_scale  # type: ignore[arg-type]
-        f = self.model.dynamics
-        x = ca.SX.sym("x", self.nx)
-        u = ca.SX.sym("u", n)
-        wind, dist = ca.SX.sym("wind", 3), ca.SX.sym("disturbance", 6)
-        uc = u / scale
-        h = float(dt) / int(substeps)
-        xb, z = x[:N_EULER_STATES], x[N_EULER_STATES:]
-        for _ in range(int(substeps)):
-            z_mid, z_end = motor_step(z, uc, h / 2, tau), motor_step(z, uc, h, tau)
-            k1 = f(xb, z * scale, wind, dist)
-            k2 = f(xb + h / 2 * k1, z_mid * scale, wind, dist)
-            k3 = f(xb + h / 2 * k2, z_mid * scale, wind, dist)
-            k4 = f(xb + h * k3, z_end * scale, wind, dist)
-            xb = xb + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            z = z_end
-        return ca.Function("rk4_motor_step", [x, u, wind, dist], [ca.vertcat(xb, z)],
-                           ["x", "u", "wind", "disturbance"], ["x_next"], {"cse": True})
 
     def state_targets(self, targets: Any, u_ref: Any) -> Any:
         """The target states (N+1, nx): the Euler targets (N+1, 12) and, with motor states, the target inputs
