@@ -41,9 +41,13 @@ is not run and the step returns SOLVER_FAILED with the fallback command; ``<pref
 tells what was used. The export fails if the generated code refers to malloc/calloc/realloc/free after
 patching; HPIPM's solve and BLASFEO's routines it calls allocate nothing (tests count allocations).
 
+Motor states (``MPCConfig.motor_model``) are exported: the C step keeps the motor estimate from the commands
+it applied (``NMPC.motor_estimate``), and ``<prefix>_plan`` returns the 12 + n model states per node.
+
 Not exported: a 12-state (Euler) measurement (the C API takes the 13-state quaternion one), several
 controllers per program (the generated code and the controller memory are static), the Python solvers
-other than ``"fast"``, ``raise_on_failure``.
+other than ``"fast"``, ``raise_on_failure``, the latency predictor (:mod:`controllers.latency`: an NMPC with one
+is refused; predict in the flight code's estimator).
 
 Example::
 
