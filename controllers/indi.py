@@ -125,7 +125,6 @@ class INDIController:
         self._speeds = Butterworth2(self.cutoff, self.period)
         self._rates_prev: np.ndarray | None = None
         self._telemetry: Telemetry | None = None
-        self.reference = outer.reference
 
     @property
     def hover_command(self) -> np.ndarray:

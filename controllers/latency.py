@@ -23,6 +23,7 @@ applies. L = D = 0 switches the predictor off (the state passes through unchange
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -107,9 +108,7 @@ class LatencyPredictor:
         self._params = ca.DM(parameter_vector(plant.vehicle(airframe, 0), plant))
         step = plant_rk4_step(n, None, motors=self.motor is not None, aerodynamics=False,
                               slew=self.motor is not None and self.motor.slew_limit is not None)
-        nx = step.size1_in(0)
         self._step = compile_function(step)
-        self._nx = nx
         self._wind = np.zeros(3)  # still air: the observer's estimate holds the wind's force
         self._history: deque[tuple[float, np.ndarray]] = deque()
         self._omega: np.ndarray | None = None  # rotor speeds at _omega_time (motor model only)
@@ -210,6 +209,16 @@ class LatencyPredictor:
         if not np.all(np.isfinite(out)):
             return arr.copy()
         return quaternion_state_to_euler_state(out) if euler else out
+
+
+def recorded_step(law: Any, predictor: LatencyPredictor | None, t: float, state: Any) -> Any:
+    """``law(t, state)`` (a controller's step without the predictor's bookkeeping), then the command it gave
+    recorded in ``predictor`` with the step's CPU time (nothing to record without a predictor)."""
+    cpu = time.thread_time()
+    out = law(t, state)
+    if predictor is not None:
+        predictor.record(t, out.omega_squared, time.thread_time() - cpu)
+    return out
 
 
 def make_predictor(airframe: Airframe, period: float, latency: Any) -> LatencyPredictor | None:

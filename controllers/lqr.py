@@ -67,7 +67,7 @@ from .common import (
     default_allocator,
 )
 from .compiled_loop import all_finite, build_law, yaw_wrap
-from .latency import LatencyConfig, LatencyPredictor, make_predictor
+from .latency import LatencyConfig, LatencyPredictor, make_predictor, recorded_step
 from .observer import DisturbanceObserver, ObserverConfig, make_observer
 from .targets import TargetGenerator
 
@@ -182,11 +182,7 @@ class LQRController:
 
     def step(self, t: float, state: Any) -> ControlOutput:
         """Rotor command at time ``t`` [s] for the measured ``state`` (13 quaternion or 12 Euler)."""
-        cpu = time.thread_time()
-        out = self._step(t, state)
-        if self.predictor is not None:
-            self.predictor.record(t, out.omega_squared, time.thread_time() - cpu)
-        return out
+        return recorded_step(self._step, self.predictor, t, state)
 
     def _step(self, t: float, state: Any) -> ControlOutput:
         start = time.perf_counter()
