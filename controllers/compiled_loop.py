@@ -229,6 +229,9 @@ def build_law(controller: Any, name: str, key: tuple[Any, ...], wrench_law: Call
     observer = controller.observer
     if observer is not None and not isinstance(observer, DisturbanceObserver):
         raise NotCompilable(f"the observer is a {type(observer).__name__}, not a DisturbanceObserver")
+    if getattr(observer, "motor", None) is not None:
+        raise NotCompilable("the observer's motor model (DisturbanceObserver motor_model=True) keeps a rotor-speed "
+                            "estimate that the compiled law does not carry")
     obs = None if observer is None else SymbolicObserver(observer, controller.period)
     n = allocation.n
     hover = np.asarray(controller.hover_command, dtype=float)

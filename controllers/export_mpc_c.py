@@ -301,11 +301,13 @@ void *{prefix}_hpipm_take(size_t bytes);
     return code
 
 
-def observer_function(airframe: Airframe, substeps: int, name: str) -> ca.Function:
+def observer_function(airframe: Airframe, substeps: int, name: str, rotor_aerodynamics: bool = False
+                      ) -> ca.Function:
     """The observer's prediction ``(x (13), u (n) [rad^2/s^2], wind (3), disturbance (6), h [s]) -> x_next``:
-    :meth:`mrctrl.model.Model.rk4_step` (``substeps`` RK4 steps of the quaternion model, quaternion
-    re-normalised) with the interval ``h`` an input instead of a constant (the same operations)."""
-    f = build_model(airframe).dynamics_quaternion
+    :meth:`mrctrl.model.Model.rk4_step` (``substeps`` RK4 steps of the quaternion model, with the rotor
+    aerodynamics when the observer has them, quaternion re-normalised) with the interval ``h`` an input instead
+    of a constant (the same operations)."""
+    f = build_model(airframe, rotor_aerodynamics).dynamics_quaternion
     x = ca.SX.sym("x", N_QUATERNION_STATES)
     u = ca.SX.sym("u", airframe.n_rotors)
     wind = ca.SX.sym("wind", 3)
@@ -663,16 +665,20 @@ def _observer_settings(mpc: NMPC) -> dict[str, Any]:
     obs = mpc.observer
     if obs is None:
         return {"observer": 0, "mass": 1.0, "tau_force": 1.0, "tau_torque": 1.0, "estimate_torque": 0,
-                "max_force": 0.0, "max_torque": 0.0, "inertia": np.eye(3), "substeps": 1}
+                "max_force": 0.0, "max_torque": 0.0, "inertia": np.eye(3), "substeps": 1, "rotor_aerodynamics": False}
     if type(obs) is not DisturbanceObserver:
         raise InputError(f"the NMPC's observer must be a controllers.observer.DisturbanceObserver to be exported, "
                          f"got {type(obs).__name__}")
+    if obs.motor is not None:
+        raise InputError("the NMPC's observer has a motor model (DisturbanceObserver motor_model=True), which the C "
+                         "export does not carry: export an NMPC whose observer has none")
     cfg = obs.config
     return {"observer": 1, "mass": float(obs.airframe.mass), "tau_force": obs.force_time_constant,
             "tau_torque": obs.torque_time_constant, "estimate_torque": int(bool(cfg.estimate_torque)),
             # the clamps the Python observer uses (its defaults resolved at construction)
             "max_force": float(obs._max_force), "max_torque": float(obs._max_torque),
-            "inertia": np.asarray(obs.airframe.inertia_matrix, dtype=float), "substeps": int(obs.substeps)}
+            "inertia": np.asarray(obs.airframe.inertia_matrix, dtype=float), "substeps": int(obs.substeps),
+            "rotor_aerodynamics": obs.rotor_aerodynamics}
 
 
 def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "mrctrl_mpc",
@@ -742,7 +748,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
     af = mpc.airframe
     n, N = af.n_rotors, ocp.N
     rti, structure = _rti_function(backend, None if sampled else reference, f"{prefix}_rti")
-    observer = observer_function(af, obs["substeps"], f"{prefix}_observer")
+    observer = observer_function(af, obs["substeps"], f"{prefix}_observer", obs["rotor_aerodynamics"])
     code, gen_header = _generate([rti, observer], f"{prefix}_generated")
     code = patch_static_workspace(backend.codegen_patch(code, persistent=False), prefix)
     unknown = [h for h in _INCLUDE.findall(code)
@@ -831,7 +837,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
             target.unlink()
     manifest = {
         "schema": SCHEMA, "format_version": EXPORT_FORMAT_VERSION, "airframe": af.name, "n_rotors": n,
-        "n_states": ocp.nx, "motor_model": bool(ocp.n_motor),
+        "n_states": ocp.nx, "motor_model": bool(ocp.n_motor), "rotor_aerodynamics": cfg.rotor_aerodynamics,
         "failed_rotors": list(af.failed_rotors), "prefix": prefix,
         "controller": {"solver": "fast", "horizon": N, "dt": cfg.dt, "period": cfg.period, "substeps": cfg.substeps,
                        "weights": {"position": list(w.position), "attitude": list(w.attitude),

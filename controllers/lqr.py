@@ -82,8 +82,13 @@ class LQRWeights:
     (F / (m g))^2 per axis, ``torque`` on the angular acceleration it gives, (J^-1 tau)^2 [s^4/rad^2] per body
     axis, so that the closed-loop attitude dynamics are the same on a 30 g quadrotor and an 8 kg octorotor
     (a weight on torque in N m would make a small vehicle's torque free: its gains grow with (J_0 / J)^2).
-    The defaults reproduce the earlier torque weight of 40 / (N m)^2 on the paper's hexarotor to within 2.5 %
-    (40 J_xx^2 = 0.051, 40 J_zz^2 = 0.188).
+    The default torque weights (acceptable angular accelerations of 26 rad/s^2 in roll and pitch, 13 rad/s^2 in
+    yaw) put the roll and pitch poles of the closed loop at 14 and 22 rad/s on the flat vehicles of the zoo; the
+    motor lag, which the LQR does not model, bounds them (at half these weights the 30 g quadrotor's 72 ms
+    motors destabilised it). The earlier 0.05 / 0.2 (40 / (N m)^2 on the paper's hexarotor) put them at
+    8.7 rad/s, which let the torque of a dispersed centre of gravity and thrust (about 2.6 % of the authority
+    on every vehicle of the zoo, 16 rad/s^2 on the 30 g quadrotor) tilt the small vehicle by 42-61 deg in a
+    hover on the realistic plant (bench/README.md, "Real-vehicle control").
     """
 
     position: Any = (40.0, 40.0, 60.0)
@@ -91,7 +96,7 @@ class LQRWeights:
     velocity: Any = (6.0, 6.0, 6.0)
     rates: Any = (1.0, 1.0, 1.0)
     force: Any = (40.0, 40.0, 40.0)
-    torque: Any = (0.05, 0.05, 0.2)
+    torque: Any = (0.0015, 0.0015, 0.006)
 
     def __post_init__(self) -> None:
         for name in ("position", "attitude", "velocity", "rates", "force", "torque"):
@@ -130,6 +135,9 @@ class LQRController:
         latency: a :class:`~controllers.latency.LatencyConfig` (or a ready predictor): the law acts on the
             measured state predicted over the sensor latency and the computation delay
             (:mod:`controllers.latency`); None: on the measurement as it is.
+        motor_model: the observer it builds explains the rotors' lag with the airframe's motor dynamics and
+            estimates the torque fast (:class:`~controllers.observer.DisturbanceObserver` ``motor_model``); for
+            vehicles whose rotors lag (tracking runs: :func:`controllers.mpc.config.motor_model_default`).
 
     ``full_pose`` tells which law the verdict chose (module docstring).
     """
@@ -138,7 +146,7 @@ class LQRController:
                  weights: LQRWeights | None = None, allocator: Allocator | None = None,
                  observer: DisturbanceObserver | ObserverConfig | bool | None = True,
                  authority_threshold: float | None = None, lateral_force_share: float = 0.8,
-                 latency: LatencyConfig | LatencyPredictor | None = None) -> None:
+                 latency: LatencyConfig | LatencyPredictor | None = None, motor_model: bool = False) -> None:
         self.period, self.reference = check_controller_arguments(airframe, period, reference)
         share = lateral_force_share
         if isinstance(share, bool) or not isinstance(share, (int, float)) or not share > 0:
@@ -148,7 +156,7 @@ class LQRController:
         if not isinstance(self.weights, LQRWeights):
             raise InputError(f"weights must be an LQRWeights, got {type(self.weights).__name__}")
         self.allocator = default_allocator(airframe) if allocator is None else allocator
-        self.observer = make_observer(airframe, self.period, observer)
+        self.observer = make_observer(airframe, self.period, observer, motor_model)
         self.predictor = make_predictor(airframe, self.period, latency)
         cap = capability(airframe, authority_threshold)
         self.full_pose = cap.full_pose

@@ -14,6 +14,16 @@ Method (a discrete momentum observer)
     which is what the MPC's disturbance parameter needs to remove the offset.
 
 The estimate is clamped to ``max_force`` / ``max_torque``; non-finite measurements are skipped.
+
+Motor lag (``motor_model=True``)
+    The rotors do not give the commanded ``u`` at once: with the airframe's first-order lag
+    (:attr:`mrctrl.airframe.Airframe.motor`) the observer keeps its own rotor-speed estimate from the commands
+    it is given and predicts with the exact mean of ``omega^2`` over the interval,
+    ``w_c^2 + 2 w_c dw (tau/h)(1 - a) + dw^2 (tau/2h)(1 - a^2)``, ``dw = w_0 - w_c``, ``a = exp(-h/tau)``, and
+    the lag's end value ``w_c + dw a`` for the next interval (a slew limit is not modelled here). The lag is
+    then no longer taken for a disturbance and the torque estimate can be fast (:class:`ObserverConfig`): the
+    LQR needs that on small vehicles, whose dispersion torque is as large a share of their authority as a big
+    one's but whose attitude loop the motor lag bounds (bench/README.md, "Real-vehicle control").
 """
 
 from __future__ import annotations
@@ -40,7 +50,8 @@ class ObserverConfig:
         force_time_constant: response time of the force estimate [s]; None = from the airframe,
             ``max(0.25 s, 4 tau_m)`` with tau_m the slower of its nominal motor time constants (an estimate
             faster than the rotors can act would take the motor lag for a disturbance).
-        torque_time_constant: response time of the torque estimate [s]; None = ``max(0.5 s, 8 tau_m)``.
+        torque_time_constant: response time of the torque estimate [s]; None = ``max(0.5 s, 8 tau_m)``, or with
+            the motor lag in the observer's model (``motor_model``) ``max(0.1 s, 1.5 tau_m)``.
         estimate_torque: estimate the torque too (otherwise it stays 0).
         max_force: clamp of |F_hat| per axis [N]; None = the vehicle weight.
         max_torque: clamp of |tau_hat| per axis [N m]; None = the largest torque the rotors can give about
@@ -68,26 +79,36 @@ class DisturbanceObserver:
     """Estimate ``d = [F_ext (E) N, tau_ext (B) N m]`` from measured states and applied inputs.
 
     ``period`` [s] is the nominal time between updates (the controller period); other intervals are
-    handled with their own RK4 step.
+    handled with their own RK4 step. ``motor_model``: explain the rotors' lag with the airframe's motor dynamics
+    (module docstring; InputError when the airframe gives none). ``rotor_aerodynamics``: predict with the
+    airframe's nominal rotor drag and inflow (:func:`mrctrl.model.build_model`), so that the estimate holds only
+    what that model leaves unexplained.
     """
 
     def __init__(self, airframe: Airframe, period: float, config: ObserverConfig | None = None,
-                 substeps: int = 2) -> None:
+                 substeps: int = 2, motor_model: bool = False, rotor_aerodynamics: bool = False) -> None:
         if not (math.isfinite(period) and period > 0):
             raise InputError(f"period must be > 0 s, got {period!r}")
         self.airframe = airframe
         self.period = float(period)
         self.config = ObserverConfig() if config is None else config
         self.substeps = int(substeps)
-        self._model = build_model(airframe)
+        self._model = build_model(airframe, rotor_aerodynamics)
         self._mass = airframe.mass
         self._inertia = airframe.inertia_matrix
         cfg = self.config
         tau_m = 0.0 if airframe.motor is None else airframe.motor.time_constant
         self.force_time_constant = cfg.force_time_constant if cfg.force_time_constant is not None else \
             max(0.25, 4.0 * tau_m)
+        if not isinstance(motor_model, bool):
+            raise InputError(f"motor_model must be True or False, got {motor_model!r}")
+        motor = airframe.motor
+        if motor_model and (motor is None or motor.ideal):
+            raise InputError(f"the observer's motor_model needs the airframe's motor dynamics, and airframe "
+                             f"{airframe.name!r} gives none (Airframe.motor)")
+        self.motor = motor if motor_model else None
         self.torque_time_constant = cfg.torque_time_constant if cfg.torque_time_constant is not None else \
-            max(0.5, 8.0 * tau_m)
+            (max(0.1, 1.5 * tau_m) if motor_model else max(0.5, 8.0 * tau_m))
         self._max_force = cfg.max_force if cfg.max_force is not None else airframe.weight
         self._max_torque = cfg.max_torque if cfg.max_torque is not None else \
             float(max(capability(airframe).max_torque_unconstrained.values()))
@@ -95,11 +116,17 @@ class DisturbanceObserver:
         self._step(round(self.period, 9))  # build (and compile) the nominal step now, not inside the loop
         self.reset()
 
+    @property
+    def rotor_aerodynamics(self) -> bool:
+        """Whether the prediction includes the airframe's nominal rotor drag and inflow."""
+        return self._model.rotor_aerodynamics is not None
+
     def reset(self) -> None:
-        """Zero the estimate and forget the previous measurement."""
+        """Zero the estimate and forget the previous measurement (and the rotor-speed estimate)."""
         self._estimate = np.zeros(6)
         self._x_prev: np.ndarray | None = None
         self._t_prev: float | None = None
+        self._omega: np.ndarray | None = None
 
     @property
     def estimate(self) -> np.ndarray:
@@ -124,6 +151,8 @@ class DisturbanceObserver:
         u = np.asarray(omega_squared, dtype=float).ravel()
         if not (h > 1e-9) or not np.all(np.isfinite(u)):
             return self.estimate
+        if self.motor is not None:
+            u = self._lagged_input(u, h)
         x_pred = self._step(round(h, 9))(x_prev, u, self._estimate)
         cfg = self.config
         gain_f = 1.0 - math.exp(-h / self.force_time_constant)
@@ -135,6 +164,19 @@ class DisturbanceObserver:
             self._estimate[3:] = np.clip(torque, -self._max_torque, self._max_torque)
         return self.estimate
 
+    def _lagged_input(self, u: np.ndarray, h: float) -> np.ndarray:
+        """The mean omega^2 over the interval of ``h`` [s] with the rotors following the command ``u`` through the
+        airframe's first-order lag from the estimate of the previous update (exact mean of the lag's omega^2)."""
+        assert self.motor is not None
+        omega_c = np.sqrt(np.maximum(u, 0.0))
+        w0 = omega_c if self._omega is None else self._omega
+        tau = np.where(omega_c > w0, self.motor.time_constant_up, self.motor.time_constant_down)
+        a = np.exp(-h / tau)
+        dw = w0 - omega_c
+        mean_sq = omega_c**2 + 2 * omega_c * dw * (tau / h) * (1 - a) + dw**2 * (tau / (2 * h)) * (1 - a * a)
+        self._omega = omega_c + dw * a
+        return mean_sq
+
     def _step(self, h: float) -> _BufferedStep:
         if h not in self._steps:
             self._steps[h] = _BufferedStep(self._model.rk4_step(h, self.substeps, attitude="quaternion"),
@@ -142,15 +184,18 @@ class DisturbanceObserver:
         return self._steps[h]
 
 
-def make_observer(airframe: Airframe, period: float, observer: Any) -> DisturbanceObserver | None:
+def make_observer(airframe: Airframe, period: float, observer: Any, motor_model: bool = False,
+                  rotor_aerodynamics: bool = False) -> DisturbanceObserver | None:
     """The observer a controller was asked for: ``None``/``False`` (none), ``True`` (default settings), an
-    :class:`ObserverConfig`, or a ready :class:`DisturbanceObserver` (used as is)."""
+    :class:`ObserverConfig`, or a ready :class:`DisturbanceObserver` (used as is); ``motor_model`` and
+    ``rotor_aerodynamics`` as in :class:`DisturbanceObserver` for the ones built here."""
     if observer is None or observer is False:
         return None
     if observer is True:
-        return DisturbanceObserver(airframe, period)
+        return DisturbanceObserver(airframe, period, motor_model=motor_model, rotor_aerodynamics=rotor_aerodynamics)
     if isinstance(observer, ObserverConfig):
-        return DisturbanceObserver(airframe, period, observer)
+        return DisturbanceObserver(airframe, period, observer, motor_model=motor_model,
+                                   rotor_aerodynamics=rotor_aerodynamics)
     if isinstance(observer, DisturbanceObserver):
         return observer
     raise InputError(f"observer must be a DisturbanceObserver, ObserverConfig, True or None, got {observer!r}")

@@ -13,6 +13,13 @@ Physics (eqs. 4-7 of the paper, hybrid frame: translation in E, rotation in B)
                torque on the body is -w x h. Omega_i = sqrt(u_i) is smoothed as sqrt(u_i + eps^2) - eps
                with eps = 1e-3 rad/s so that the Jacobian stays finite at a stopped rotor.
 
+Rotor aerodynamics (``build_model(airframe, rotor_aerodynamics=True)``)
+    The airframe's nominal rotor drag and axial inflow (:meth:`mrctrl.airframe.Airframe.nominal_rotor_aerodynamics`,
+    RotorPy's rotor model, the same terms as the realistic plant's :func:`mrctrl.plant.plant_dynamics`): each
+    rotor's air velocity ``v_i = R^T (v - wind) + w x p_i`` (B) gives the force
+    ``f_i = -Omega_i (k_d (v_i - (n_i . v_i) n_i) + k_z (n_i . v_i) n_i)`` at the rotor, and its moment
+    ``p_i x f_i``; Omega_i smoothed as in the gyroscopic term.
+
 Inputs of every dynamics Function: ``x`` (12 or 13), ``u`` = omega^2 (n), ``wind`` = air velocity in E (3),
 ``disturbance`` = [external force in E (3) N, external torque in B (3) N m]. Omitted keyword inputs are 0.
 """
@@ -36,7 +43,7 @@ from .conventions import (
 )
 from .errors import InputError
 from .geometry import movement_matrix_from_geometry
-from .propulsion import first_order_step
+from .propulsion import RotorAerodynamics, first_order_step
 
 _SQRT_EPS = 1e-3  # rad/s, smoothing of Omega = sqrt(u) in the gyroscopic term
 _QUAT_STABILISATION = 1.0  # 1/s, pulls |q| back to 1 in the continuous model (no effect on unit q)
@@ -52,8 +59,10 @@ def _const(a: np.ndarray) -> ca.DM:
     return m
 
 
-def _euler_rhs(af: Airframe, x: ca.SX, u: ca.SX, wind: ca.SX, dist: ca.SX, R: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """Translational acceleration (E) and angular acceleration (B) shared by both attitude variants."""
+def _euler_rhs(af: Airframe, x: ca.SX, u: ca.SX, wind: ca.SX, dist: ca.SX, R: ca.SX,
+               aero: RotorAerodynamics | None = None) -> tuple[ca.SX, ca.SX]:
+    """Translational acceleration (E) and angular acceleration (B) shared by both attitude variants; ``aero``
+    the rotor aerodynamics to include (module docstring), None for the paper's model."""
     E = _const(af.movement_matrix())
     inertia = _const(af.inertia_matrix)
     inertia_inv = _const(np.linalg.inv(af.inertia_matrix))
@@ -66,6 +75,17 @@ def _euler_rhs(af: Airframe, x: ca.SX, u: ca.SX, wind: ca.SX, dist: ca.SX, R: ca
     h_dir = _const(af.axes) @ (ca.DM(af.spins) * omega_rotor)  # sum_i PR_i Omega_i n_i
     tau_gyro = af.rotor_inertia * ca.cross(rates, h_dir)
     tau = wrench[3:6] + tau_gyro - ca.cross(rates, inertia @ rates) + dist[3:6]
+    if aero is not None and not aero.ideal:
+        f_aero, tau_aero = ca.SX.zeros(3), ca.SX.zeros(3)
+        for i in range(af.n_rotors):
+            n_i, p_i = ca.DM(af.axes[:, i]), ca.DM(af.positions[:, i])
+            v_i = v_air_b + ca.cross(rates, p_i)
+            axial = ca.dot(n_i, v_i)
+            f_i = -omega_rotor[i] * (aero.rotor_drag * (v_i - axial * n_i) + aero.inflow * axial * n_i)
+            f_aero = f_aero + f_i
+            tau_aero = tau_aero + ca.cross(p_i, f_i)
+        acc = acc + (R @ f_aero) / af.mass
+        tau = tau + tau_aero
     return acc, inertia_inv @ tau
 
 
@@ -94,6 +114,7 @@ class Model:
         dynamics_quaternion: quaternion variant, x (13) -> ``xdot``.
         linearization: exact Jacobians ``A = d xdot/dx`` (12 x 12) and ``B = d xdot/du`` (12 x n) of
             ``dynamics`` at (x, u, wind, disturbance).
+        rotor_aerodynamics: the rotor drag and inflow in the dynamics (module docstring), None without.
     """
 
     airframe: Airframe
@@ -102,6 +123,7 @@ class Model:
     dynamics: ca.Function
     dynamics_quaternion: ca.Function
     linearization: ca.Function
+    rotor_aerodynamics: RotorAerodynamics | None = None
     _steps: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -174,19 +196,23 @@ class Model:
                            ["x", "u", "wind", "disturbance"], ["x_next"], _CSE)
 
 
-def build_model(airframe: Airframe) -> Model:
-    """Build (once per airframe) the named CasADi Functions of the model.
+def build_model(airframe: Airframe, rotor_aerodynamics: bool = False) -> Model:
+    """Build (once per airframe) the named CasADi Functions of the model; ``rotor_aerodynamics``: with the
+    airframe's nominal rotor drag and inflow (module docstring).
 
     Cached per airframe *and* its paper layout: two airframes with the same rotors compare equal whether or
     not they carry a :class:`~mrctrl.geometry.Layout`, but only the one with a layout has a symbolic E_B(tilt),
     so the layout is part of the cache key."""
     if not isinstance(airframe, Airframe):
         raise InputError(f"airframe must be an mrctrl Airframe, got {type(airframe).__name__}")
-    return _build_model(airframe, airframe.layout)
+    if not isinstance(rotor_aerodynamics, bool):
+        raise InputError(f"rotor_aerodynamics must be True or False, got {rotor_aerodynamics!r}")
+    aero = airframe.nominal_rotor_aerodynamics() if rotor_aerodynamics else None
+    return _build_model(airframe, airframe.layout, aero)
 
 
 @functools.lru_cache(maxsize=64)
-def _build_model(airframe: Airframe, layout: object) -> Model:
+def _build_model(airframe: Airframe, layout: object, aero: RotorAerodynamics | None = None) -> Model:
     af = airframe
     n = af.n_rotors
     u = ca.SX.sym("u", n)
@@ -206,7 +232,7 @@ def _build_model(airframe: Airframe, layout: object) -> Model:
     x = ca.SX.sym("x", N_EULER_STATES)
     eta, rates = x[3:6], x[9:12]
     R = rotation_matrix(eta[0], eta[1], eta[2])
-    acc, wdot = _euler_rhs(af, x, u, wind, dist, R)
+    acc, wdot = _euler_rhs(af, x, u, wind, dist, R, aero)
     xdot = ca.vertcat(x[6:9], euler_rate_matrix(eta[0], eta[1]) @ rates, acc, wdot)
     names_in = ["x", "u", "wind", "disturbance"]
     dynamics = ca.Function("dynamics", [x, u, wind, dist], [xdot], names_in, ["xdot"], _CSE)
@@ -217,8 +243,8 @@ def _build_model(airframe: Airframe, layout: object) -> Model:
     xq = ca.SX.sym("x", N_QUATERNION_STATES)
     q, wq = xq[3:7], xq[10:13]
     Rq = quaternion_to_rotation(q)
-    accq, wdotq = _euler_rhs(af, xq, u, wind, dist, Rq)
+    accq, wdotq = _euler_rhs(af, xq, u, wind, dist, Rq, aero)
     xdotq = ca.vertcat(xq[7:10], _quaternion_derivative(q, wq), accq, wdotq)
     dynamics_quaternion = ca.Function("dynamics_quaternion", [xq, u, wind, dist], [xdotq], names_in, ["xdot"], _CSE)
 
-    return Model(af, movement_matrix, wrench, dynamics, dynamics_quaternion, linearization)
+    return Model(af, movement_matrix, wrench, dynamics, dynamics_quaternion, linearization, aero)

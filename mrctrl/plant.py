@@ -39,11 +39,11 @@ time constant: it does not scale with size, see :mod:`mrctrl.propulsion`).
 Provenance of the ``realistic`` preset (see :data:`REALISTIC_PROVENANCE`; "engineering" marks a judgement,
 no primary source): dispersion mass 2 %, inertia 10 %, centre of gravity 1.8 % (x, y) and 3.6 % (z) of the arm
 length (5 / 5 / 10 mm on the default hexarotor's 0.275 m arms), b 5 % (Molchanov et al. 2019's thrust
-asymmetry, uniform +-10 %, sigma 5.8 %), d 10 % (engineering); sensors of a good onboard estimate (RTK-GNSS or
-vision, engineering between PX4 EKF2's GNSS defaults and motion capture): position 1 cm, attitude 5 mrad,
-velocity 3 cm/s, rates 0.015 rad/s (PX4 EKF2_GYR_NOISE) with a 0.005 rad/s bias, at 100 Hz (EKF2's 10 ms
-prediction period) and 10 ms latency. The default airframe's motor lag (30 / 60 ms) and rotor aerodynamics
-(2.5e-4 / 4.5e-4 kg/rad) and their sources are in :mod:`mrctrl.airframes`.
+asymmetry, uniform +-10 %, sigma 5.8 %), d 10 % and the motor time constants 10 % (engineering); sensors of a
+good onboard estimate (RTK-GNSS or vision, engineering between PX4 EKF2's GNSS defaults and motion capture):
+position 1 cm, attitude 5 mrad, velocity 3 cm/s, rates 0.015 rad/s (PX4 EKF2_GYR_NOISE) with a 0.005 rad/s
+bias, at 100 Hz (EKF2's 10 ms prediction period) and 10 ms latency. The default airframe's motor lag
+(30 / 60 ms) and rotor aerodynamics (2.5e-4 / 4.5e-4 kg/rad) and their sources are in :mod:`mrctrl.airframes`.
 """
 
 from __future__ import annotations
@@ -80,9 +80,10 @@ def _triple(owner: str, name: str, value: Any) -> tuple[float, float, float]:
 @dataclass(frozen=True)
 class Dispersion:
     """One-sigma parameter dispersion: relative for ``mass``, ``inertia`` (each principal inertia), ``thrust`` and
-    ``drag`` (each rotor's b_i, d_i); per axis for the centre-of-gravity offset, absolute [m] in ``cog_offset``
-    plus ``cog_offset_relative`` times the airframe's arm length (:attr:`mrctrl.airframe.Airframe.arm_length`;
-    :meth:`PlantModel.for_airframe` adds the two)."""
+    ``drag`` (each rotor's b_i, d_i) and ``motor_time_constant`` (one factor per vehicle on both time constants
+    of the motors the plant flies: its motor and ESC set); per axis for the centre-of-gravity offset, absolute
+    [m] in ``cog_offset`` plus ``cog_offset_relative`` times the airframe's arm length
+    (:attr:`mrctrl.airframe.Airframe.arm_length`; :meth:`PlantModel.for_airframe` adds the two)."""
 
     mass: float = 0.0
     inertia: float = 0.0
@@ -90,9 +91,10 @@ class Dispersion:
     thrust: float = 0.0
     drag: float = 0.0
     cog_offset_relative: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    motor_time_constant: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("mass", "inertia", "thrust", "drag"):
+        for name in ("mass", "inertia", "thrust", "drag", "motor_time_constant"):
             v = _number("Dispersion", name, getattr(self, name))
             if v >= 0.5:
                 raise InputError(f"Dispersion.{name} must be a relative sigma below 0.5, got {v!r}")
@@ -108,7 +110,7 @@ class Dispersion:
     def ideal(self) -> bool:
         """True when nothing is dispersed."""
         return not any((self.mass, self.inertia, self.thrust, self.drag, *self.cog_offset,
-                        *self.cog_offset_relative))
+                        *self.cog_offset_relative, self.motor_time_constant))
 
 
 @dataclass(frozen=True)
@@ -254,7 +256,7 @@ REALISTIC = PlantModel(
     motors=None,
     aerodynamics=None,
     dispersion=Dispersion(mass=0.02, inertia=0.10, cog_offset_relative=(0.005 / 0.275, 0.005 / 0.275, 0.010 / 0.275),
-                          thrust=0.05, drag=0.10),
+                          thrust=0.05, drag=0.10, motor_time_constant=0.10),
     sensors=SensorModel(position=0.01, attitude=0.005, velocity=0.03, rates=0.015, rates_bias=0.005, rate=100.0,
                         latency=0.010, rotor_speed=0.005, accelerometer=0.35),
 )
@@ -272,6 +274,8 @@ REALISTIC_PROVENANCE: dict[str, str] = {
     "dispersion.cog_offset_relative = 1.8, 1.8, 3.6 % of the arm": "engineering (5, 5, 10 mm on a 0.275 m arm)",
     "dispersion.thrust = 5 %": "Molchanov et al. 2019 quad_sim: per-motor thrust uniform +-10 % (sigma 5.8 %)",
     "dispersion.drag = 10 %": "engineering",
+    "dispersion.motor_time_constant = 10 %": "engineering (the airframe's nominal lag against the vehicle's motor, "
+                                             "ESC and battery: a controller's motor model is never exact)",
     "sensors position/attitude/velocity = 0.01 m / 0.005 rad / 0.03 m/s": "engineering: an RTK-GNSS or vision "
                                                                           "estimate, between PX4 EKF2's GNSS "
                                                                           "defaults (0.5 m) and motion capture (1 mm)",
@@ -368,7 +372,7 @@ def get_plant(spec: str | PlantModel | None) -> PlantModel:
 @dataclass(frozen=True)
 class Delay:
     """When a command reaches the motors: ``kind`` ``"none"`` (at the control instant), ``"fixed"`` (``seconds``
-    later, rounded up to plant steps) or ``"measured"`` (after the controller's actual wall-clock solve time,
+    later, rounded up to plant steps) or ``"measured"`` (after the controller's actual solve time, its CPU time,
     rounded up to plant steps; a solve longer than the control period holds the previous command for the
     whole period and its command is dropped)."""
 
@@ -457,8 +461,8 @@ def parse_fail_rotor(spec: str, n_rotors: int | None = None, detection_delay: fl
 class TrueVehicle:
     """The simulated vehicle's parameters (a dispersed copy of an airframe): mass [kg], inertia (3, 3)
     [kg m^2], rotor positions from the true centre of gravity (3, n) [m], axes (3, n), spins (n,), per-rotor
-    thrust and drag coefficients (n,) [N s^2, N m s^2], rotor inertia [kg m^2], body drag (3,) [N s/m], and the
-    centre-of-gravity offset (3,) [m] it was drawn with."""
+    thrust and drag coefficients (n,) [N s^2, N m s^2], rotor inertia [kg m^2], body drag (3,) [N s/m], the
+    centre-of-gravity offset (3,) [m] it was drawn with, and the factor on the plant's motor time constants."""
 
     airframe: Airframe
     mass: float
@@ -471,6 +475,7 @@ class TrueVehicle:
     rotor_inertia: float
     body_drag: np.ndarray
     cog_offset: np.ndarray
+    motor_time_scale: float = 1.0
 
     @classmethod
     def draw(cls, airframe: Airframe, dispersion: Dispersion, seed: int) -> TrueVehicle:
@@ -487,9 +492,11 @@ class TrueVehicle:
         inertia = airframe.inertia_matrix.copy()
         if dispersion.inertia:
             inertia = inertia - np.diag(np.diag(inertia)) + np.diag(principal)
+        # drawn after the others, so that adding it left every earlier draw of a seed as it was
+        motor_scale = max(1.0 + dispersion.motor_time_constant * float(rng.standard_normal()), 0.5)
         return cls(airframe, float(mass), inertia, airframe.positions - offset[:, None], airframe.axes.copy(),
                    airframe.spins.copy(), b, d, float(airframe.rotor_inertia), np.asarray(airframe.body_drag),
-                   offset)
+                   offset, float(motor_scale))
 
     def movement_matrix(self) -> np.ndarray:
         """E_B (6, n) of the true vehicle (per-rotor b_i, d_i, positions from the true centre of gravity)."""
@@ -503,14 +510,16 @@ def parameter_vector(vehicle: TrueVehicle, plant: PlantModel) -> np.ndarray:
     """The true vehicle and the plant's coefficients as the parameter vector of :func:`plant_dynamics`
     (one compiled Function serves every dispersed vehicle of the same rotor count and effects):
     [mass, inertia (9, column-major), positions (3n), axes (3n), spins (n), b (n), d (n), J_r, body drag (3),
-    k_d, k_z, tau_up, tau_down, slew_limit]; ``plant`` resolved (:meth:`PlantModel.for_airframe`)."""
+    k_d, k_z, tau_up, tau_down, slew_limit] (the time constants times the vehicle's ``motor_time_scale``);
+    ``plant`` resolved (:meth:`PlantModel.for_airframe`)."""
     plant._require_resolved("parameter_vector")
     m, a = plant.motors, plant.aerodynamics
+    scale = vehicle.motor_time_scale
     return np.concatenate([
         [vehicle.mass], vehicle.inertia.T.ravel(), vehicle.positions.T.ravel(), vehicle.axes.T.ravel(),
         vehicle.spins, vehicle.thrust_coefficients, vehicle.drag_coefficients, [vehicle.rotor_inertia],
-        vehicle.body_drag, [a.rotor_drag, a.inflow, m.time_constant_up or 1.0, m.time_constant_down or 1.0,
-                            m.slew_limit or 0.0]])
+        vehicle.body_drag, [a.rotor_drag, a.inflow, scale * m.time_constant_up or 1.0,
+                            scale * m.time_constant_down or 1.0, m.slew_limit or 0.0]])
 
 
 def plant_dynamics(n_rotors: int, *, motors: bool, aerodynamics: bool, slew: bool) -> ca.Function:

@@ -130,10 +130,8 @@ def test_lqr_torque_weight_is_bryson_on_angular_acceleration():
         J = af.inertia_matrix
         np.testing.assert_allclose(J.T @ R[3:6, 3:6] @ J, np.diag(w.torque), rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(np.diag(R[0:3, 0:3]) * af.weight**2, w.force, rtol=1e-12)
-    # the paper's hexarotor keeps (to 2.5 %) the torque weight it had in N m: 40 / (N m)^2
     hexa = airframes.default()
-    np.testing.assert_allclose(np.diag(w.input_matrix(hexa))[3:6], 40.0, rtol=0.07)
-    # and its attitude poles equal the micro quadrotor's: the law is vehicle independent in these units
+    # its attitude poles equal the micro quadrotor's: the law is vehicle independent in these units
     poles = {}
     for label in ("micro_quad", "hexa_flat"):
         c = LQRController(ZOO[label], observer=False)
@@ -141,6 +139,8 @@ def test_lqr_torque_weight_is_bryson_on_angular_acceleration():
         Acl = (c.A - c.B @ c.K)[np.ix_(att, att)]
         poles[label] = np.sort_complex(np.linalg.eigvals(Acl))
     np.testing.assert_allclose(poles["micro_quad"], poles["hexa_flat"], rtol=0.05)
+    # at the documented stiffness (LQRWeights): 14 and 22 rad/s, bounded by the motor lag the LQR does not model
+    np.testing.assert_allclose(np.sort(np.abs(poles["hexa_flat"])), [13.9, 13.9, 21.75, 21.75], rtol=0.01)
     with pytest.raises(InputError, match="needs the Airframe"):
         w.input_matrix(hexa.weight)
 
@@ -172,13 +172,15 @@ def test_zoo_flies_with_airframe_defaults_in_a_steady_wind(controller):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["lqr", "se3"])
-def test_zoo_flies_the_airframes_own_motor_lag(controller):
+@pytest.mark.parametrize("controller", ["lqr", "se3", "mpc"])
+@pytest.mark.parametrize("plant", ["motors", "realistic"])
+def test_zoo_flies_the_airframes_own_motor_lag_and_the_realistic_plant(controller, plant):
     """The same with the airframe's motor lag in the plant (72 ms on the micro quadrotor, 50/100 ms on the
-    octorotor); the NMPC, whose model has no motor states yet, is not asked to (issue 19 item 1 is open)."""
-    plant = PlantModel(name="motors", motors=None)
+    octorotor), and on the realistic plant (dispersion, rotor aerodynamics, late noisy sensors) with its seed 1:
+    the seed on which the LQR's earlier defaults lost the 30 g quadrotor (1.7 m)."""
+    plant = PlantModel(name="motors", motors=None) if plant == "motors" else plant
     for label, af in ZOO.items():
-        res = run_scenario(TrackingScenario(trajectory="figure8", duration=6.0, gust="steady:3,0,0",
+        res = run_scenario(TrackingScenario(trajectory="figure8", duration=6.0, gust="steady:3,0,0", seed=1,
                                             controller=controller, airframe=af, plant=plant))
         err = np.asarray(res.position_error)  # |p - p_ref| on the plant grid [m]
         assert res.metrics.outcome == "completed", (label, res.metrics.outcome_reason)

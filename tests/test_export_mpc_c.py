@@ -60,8 +60,10 @@ CASES = {  # airframe, sampled reference from C, reference, other NMPC settings
     "radial20": (airframes.default(tilt_deg=20), False, REFERENCE, {}),  # the paper's case: effectively under-actuated
     "rate_limit": (airframes.default(tilt_deg=20, scheme="tangential"), False, Step(target=(0.0, 0.0, 2.0), time=0.0),
                    {"rate_limit": RATE}),  # the C side hands the previous command to the step
-    # motor states in the model (18 states): the C side keeps the motor estimate; flown with the airframe's lag
-    "motor": (airframes.default(tilt_deg=20, scheme="tangential"), False, REFERENCE, {"motor_model": True}),
+    # motor states (18 states) and the rotor aerodynamics in the model and the observer: the C side keeps the motor
+    # estimate; flown with the airframe's lag, rotor drag and inflow
+    "motor_aero": (airframes.default(tilt_deg=20, scheme="tangential"), False, REFERENCE,
+                   {"motor_model": True, "rotor_aerodynamics": True}),
 }
 LOOP_SECONDS = 3.0
 GUST = "1cos:6,1,1"  # a 6 m/s gust of 1 s from t = 1 s
@@ -110,7 +112,7 @@ def _lockstep(export: MPCExport) -> dict:
                          "d_c": c.disturbance_estimate})
             return rc
 
-    plant = PlantModel(name="motors", motors=None) if mpc.config.motor_model else None
+    plant = PlantModel(name="motors_aero", motors=None, aerodynamics=None) if mpc.config.motor_model else None
     sim = simulate(mpc.airframe, LOOP_SECONDS, x0=reference.initial_state(), controller=Lockstep(),
                    wind=parse_wind_spec(GUST), plant=plant)
     return {"rows": rows, "sim": sim}

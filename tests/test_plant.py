@@ -155,6 +155,29 @@ def test_dispersion_is_seeded_and_its_spread_matches_sigma():
     np.testing.assert_allclose(a.positions, TILTED.positions - a.cog_offset[:, None])
 
 
+def test_the_motor_time_constant_dispersion_scales_the_lag_the_plant_flies():
+    """One factor per vehicle on both time constants: its spread is the sigma, the earlier draws of a seed are
+    unchanged by it, and the rotor's step response follows the scaled lag analytically."""
+    base = Dispersion(mass=0.02, thrust=0.05)
+    disp = Dispersion(mass=0.02, thrust=0.05, motor_time_constant=0.1)
+    a, b = TrueVehicle.draw(FLAT, base, 3), TrueVehicle.draw(FLAT, disp, 3)
+    assert a.mass == b.mass and np.array_equal(a.thrust_coefficients, b.thrust_coefficients)
+    assert a.motor_time_scale == 1.0 and b.motor_time_scale != 1.0
+    scales = np.array([TrueVehicle.draw(FLAT, disp, s).motor_time_scale for s in range(1500)])
+    assert np.std(scales) == pytest.approx(0.1, rel=0.08) and np.mean(scales) == pytest.approx(1.0, abs=0.01)
+    plant = PlantModel(name="lag", motors=MotorDynamics(0.03, 0.06), dispersion=disp)
+    vehicle = plant.vehicle(FLAT, 3)
+    p = parameter_vector(vehicle, plant)
+    np.testing.assert_allclose(p[-3:-1], vehicle.motor_time_scale * np.array([0.03, 0.06]), rtol=1e-15)
+    res = simulate(FLAT, 0.4, rpm_schedule=_step_schedule(4000.0), plant=plant, seed=3)
+    tau = 0.03 * vehicle.motor_time_scale
+    w0, w1 = HOVER_RPM * math.pi / 30, 4000.0 * math.pi / 30
+    tt = res.t[res.t >= 0.1] - 0.1
+    np.testing.assert_allclose(res.rotor_speed[res.t >= 0.1, 1], w1 + (w0 - w1) * np.exp(-tt / tau), rtol=1e-6)
+    with pytest.raises(InputError, match="motor_time_constant"):
+        Dispersion(motor_time_constant=0.6)
+
+
 def test_a_dispersed_vehicle_does_not_hover_on_the_nominal_trim():
     """The controller's model is wrong by a known amount: the nominal hover command no longer holds it."""
     plant = PlantModel(name="heavy", dispersion=Dispersion(mass=0.05))
@@ -168,16 +191,19 @@ def test_a_dispersed_vehicle_does_not_hover_on_the_nominal_trim():
 
 # ---------------------------------------------------------------------------------------------- delays
 class _Sequence:
-    """A controller returning a new hover-scaled command every step, optionally sleeping first."""
+    """A controller returning a new hover-scaled command every step, optionally computing ``compute(k)`` [s]
+    of CPU time first (the simulator charges CPU time, not waiting)."""
 
-    def __init__(self, af, period=0.02, sleep=None):
+    def __init__(self, af, period=0.02, compute=None):
         self.period = period
         self.trim = hover_trim(af).omega_squared
         self.k = 0
-        self.sleep = sleep or (lambda k: 0.0)
+        self.compute = compute or (lambda k: 0.0)
 
     def step(self, t, state):
-        time.sleep(self.sleep(self.k))
+        end = time.thread_time() + self.compute(self.k)
+        while time.thread_time() < end:
+            pass
         self.k += 1
         return self.trim * (1.0 + 0.001 * self.k)
 
@@ -196,7 +222,7 @@ def test_a_fixed_delay_of_k_plant_steps_shifts_the_applied_command_by_exactly_k_
 def test_measured_delay_holds_the_previous_command_when_a_solve_is_too_slow():
     period = 0.02
     slow = {3, 4, 7}
-    ctrl = _Sequence(FLAT, period, sleep=lambda k: 0.03 if k in slow else 0.0)
+    ctrl = _Sequence(FLAT, period, compute=lambda k: 0.03 if k in slow else 0.0)
     res = simulate(FLAT, 0.2, controller=ctrl, delay="measured")
     log = res.controller_log
     assert [i for i, e in enumerate(log) if e["late"]] == sorted(slow)
@@ -205,7 +231,7 @@ def test_measured_delay_holds_the_previous_command_when_a_solve_is_too_slow():
     for i in slow:  # the whole period keeps the previous command
         block = res.omega_squared[i * per:(i + 1) * per]
         assert np.all(block == res.omega_squared[i * per - 1])
-    for e in log:  # a fast solve arrives after its measured wall time, rounded up to plant steps
+    for e in log:  # a fast solve arrives after its measured CPU time, rounded up to plant steps
         if not e["late"]:
             assert e["t"] < e["applied_at"] <= e["t"] + period
 

@@ -152,6 +152,9 @@ class MPCConfig:
         motor_model: the airframe's nominal motor lag in the prediction model (rotor speeds as states, the
             commanded speeds as inputs: :mod:`controllers.mpc.ocp`), in every solver and the C export; needs
             ``Airframe.motor``. :func:`motor_model_default` is the rule tracking runs use.
+        rotor_aerodynamics: the airframe's nominal rotor drag and axial inflow in the prediction model and in
+            the observer the NMPC builds (:func:`mrctrl.model.build_model`), so that the observer estimates only
+            what is left; the C export carries it too.
     """
 
     horizon: int = 20
@@ -174,6 +177,7 @@ class MPCConfig:
     recovery_iterations: int = 3
     recovery_time: float | None = None
     motor_model: bool = False
+    rotor_aerodynamics: bool = False
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -243,6 +247,8 @@ class MPCConfig:
         set_(self, "recovery_time", _positive("MPCConfig", "recovery_time [s]", self.recovery_time, allow_none=True))
         if not isinstance(self.motor_model, bool):
             raise InputError(f"MPCConfig.motor_model must be True or False, got {self.motor_model!r}")
+        if not isinstance(self.rotor_aerodynamics, bool):
+            raise InputError(f"MPCConfig.rotor_aerodynamics must be True or False, got {self.rotor_aerodynamics!r}")
 
     @property
     def period(self) -> float:

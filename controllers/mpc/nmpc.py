@@ -63,7 +63,8 @@ def _same(a: Any, b: Any) -> bool:
 _CONFIG_DEFAULTS = dict(control_period=None, max_tilt_deg=None, idle_speed_fraction=0.1, max_iterations=None,
                         tolerance=1e-6, max_solve_time=None, compile=True, raise_on_failure=False,
                         authority_threshold=None, lateral_force_share=0.8, recovery=("reseed",),
-                        recovery_iterations=3, recovery_time=None, motor_model=False)
+                        recovery_iterations=3, recovery_time=None, motor_model=False,
+                        rotor_aerodynamics=False)
 
 
 class NMPC:
@@ -83,7 +84,7 @@ class NMPC:
             :meth:`step`.
         control_period, max_tilt_deg, idle_speed_fraction, max_iterations, tolerance, max_solve_time,
         compile, raise_on_failure, authority_threshold, recovery, recovery_iterations, recovery_time,
-        motor_model: see :class:`MPCConfig`.
+        motor_model, rotor_aerodynamics: see :class:`MPCConfig`.
         wind: air velocity [m/s] in E assumed by the prediction (default 0: the observer absorbs it).
         latency: a :class:`~controllers.latency.LatencyConfig` (or a ready predictor): :meth:`step` solves from
             the measured state predicted over the sensor latency and the computation delay through the commands
@@ -117,6 +118,7 @@ class NMPC:
         recovery_iterations: int = 3,
         recovery_time: float | None = None,
         motor_model: bool = False,
+        rotor_aerodynamics: bool = False,
         wind: Any = None,
         latency: LatencyConfig | LatencyPredictor | None = None,
         config: MPCConfig | None = None,
@@ -130,7 +132,8 @@ class NMPC:
                 idle_speed_fraction=idle_speed_fraction, max_iterations=max_iterations, tolerance=tolerance,
                 max_solve_time=max_solve_time, compile=compile, raise_on_failure=raise_on_failure,
                 authority_threshold=authority_threshold, lateral_force_share=lateral_force_share, recovery=recovery,
-                recovery_iterations=recovery_iterations, recovery_time=recovery_time, motor_model=motor_model)
+                recovery_iterations=recovery_iterations, recovery_time=recovery_time, motor_model=motor_model,
+                rotor_aerodynamics=rotor_aerodynamics)
         else:
             given = dict(horizon=horizon, dt=dt, weights=weights, substeps=substeps, solver=solver,
                          rate_limit=rate_limit, control_period=control_period, max_tilt_deg=max_tilt_deg,
@@ -139,7 +142,7 @@ class NMPC:
                          raise_on_failure=raise_on_failure, authority_threshold=authority_threshold,
                          lateral_force_share=lateral_force_share, recovery=recovery,
                          recovery_iterations=recovery_iterations, recovery_time=recovery_time,
-                         motor_model=motor_model)
+                         motor_model=motor_model, rotor_aerodynamics=rotor_aerodynamics)
             defaults = dict(_CONFIG_DEFAULTS, horizon=20, dt=0.05, weights=None, substeps=1, solver="fast",
                             rate_limit=None)
             clash = sorted(k for k, v in given.items() if not _same(v, defaults[k]))
@@ -170,7 +173,8 @@ class NMPC:
         if wind_arr.shape != (3,) or not np.all(np.isfinite(wind_arr)):
             raise InputError(f"wind must be 3 finite numbers [m/s], got {wind!r}")
         self.wind = wind_arr
-        self.observer = make_observer(self.airframe, self.period, observer)
+        self.observer = make_observer(self.airframe, self.period, observer,
+                                      rotor_aerodynamics=config.rotor_aerodynamics)
         self.predictor = make_predictor(self.airframe, self.period, latency)
         self._motor: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, z(t), command from t), normalised
         self._z = self.ocp.u_hover_n[:self.ocp.n_motor].copy()  # this step's motor-state estimate

@@ -84,7 +84,7 @@ class TrackingOCP:
     def __init__(self, airframe: Airframe, config: MPCConfig) -> None:
         self.airframe = airframe
         self.config = config
-        self.model: Model = build_model(airframe)
+        self.model: Model = build_model(airframe, config.rotor_aerodynamics)
         self.N = config.horizon
         self.dt = config.dt
         self.nu = airframe.n_rotors

@@ -73,9 +73,14 @@ class TrackingScenario:
             below the reference's start.
         lost_threshold, degraded_fraction: the outcome rules (:class:`mrctrl.outcome.OutcomeRules`).
         authority_threshold: the actuation verdict's threshold (:func:`mrctrl.capability.capability`).
-        motor_model: the NMPC predicts with the airframe's motor lag (:attr:`MPCConfig.motor_model`); None:
-            when the airframe gives motor dynamics and the plant's rotors lag
+        motor_model: the controller models the airframe's motor lag: the NMPC in its prediction
+            (:attr:`MPCConfig.motor_model`), the LQR in its disturbance observer (``LQRController``
+            ``motor_model``; SE(3) has none: its stiffer attitude loop does better with the slow observer,
+            bench/README.md); None: when the airframe gives motor dynamics and the plant's rotors lag
             (:func:`controllers.mpc.config.motor_model_default`).
+        rotor_aerodynamics: the NMPC predicts with the airframe's nominal rotor drag and inflow, and its
+            observer estimates only the rest (:attr:`MPCConfig.rotor_aerodynamics`; off by default: on the
+            realistic plant it lowers the NMPC's median RMSE by 0.5-4 %, bench/README.md).
         latency_compensation: the controller predicts the measured state over the plant's sensor latency and
             the computation delay (:mod:`controllers.latency`; a fixed delay as configured, ``"measured"`` as
             the controller's previous compute time); off when there is neither.
@@ -106,6 +111,7 @@ class TrackingScenario:
     authority_threshold: float | None = None
     latency_compensation: bool = True
     motor_model: bool | None = None
+    rotor_aerodynamics: bool = False
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES and self.trajectory != "figure-eight":
@@ -121,6 +127,9 @@ class TrackingScenario:
         object.__setattr__(self, "reference_options", tuple(tuple(kv) for kv in dict(self.reference_options).items()))
         parse_wind_spec(self.gust, int(self.seed))  # validate the spec now, with its own message
         set_ = object.__setattr__
+        if not isinstance(self.rotor_aerodynamics, bool):
+            raise InputError(f"TrackingScenario.rotor_aerodynamics must be True or False, got "
+                             f"{self.rotor_aerodynamics!r}")
         if self.authority_threshold is not None:
             set_(self, "authority_threshold", check_authority_threshold(self.authority_threshold))
         try:
@@ -201,7 +210,8 @@ class TrackingScenario:
             observer = ObserverConfig(estimate_torque=False)  # INDI measures the torque
         if base == "lqr":
             outer: Any = LQRController(airframe, reference, period=self.lqr_period, observer=observer,
-                                       authority_threshold=threshold, latency=latency)
+                                       authority_threshold=threshold, latency=latency,
+                                       motor_model=self.uses_motor_model)
         elif base == "se3":
             outer = GeometricController(airframe, reference, period=self.lqr_period, observer=observer,
                                         authority_threshold=threshold, latency=latency)
@@ -211,13 +221,14 @@ class TrackingScenario:
             return INDIController(outer) if inner == "indi" else outer
         return NMPC(airframe, horizon=self.horizon, dt=self.dt, reference=reference, solver=self.solver,
                     weights=self.weights, observer=self.observer, control_period=self.mpc_period,
-                    authority_threshold=threshold, latency=latency, motor_model=self.uses_motor_model)
+                    authority_threshold=threshold, latency=latency, motor_model=self.uses_motor_model,
+                    rotor_aerodynamics=self.rotor_aerodynamics)
 
     @property
     def uses_motor_model(self) -> bool:
-        """Whether the NMPC of this scenario predicts with the motor lag: :attr:`motor_model`, or when None
-        :func:`controllers.mpc.config.motor_model_default`: when the airframe gives motor dynamics and the plant's
-        rotors lag (not on the ideal plant, whose rotors follow their command at once)."""
+        """Whether the NMPC (or the LQR's observer) of this scenario models the motor lag: :attr:`motor_model`,
+        or when None :func:`controllers.mpc.config.motor_model_default`: when the airframe gives motor dynamics and
+        the plant's rotors lag (not on the ideal plant, whose rotors follow their command at once)."""
         if self.motor_model is not None:
             return bool(self.motor_model)
         return motor_model_default(self.airframe, not self.effective_plant().motors.ideal)
@@ -265,5 +276,6 @@ def scenario_dict(s: TrackingScenario) -> dict[str, Any]:
         "failures": [{"motor": ev.motor, "time": ev.time, "detection_delay": ev.detection_delay} for ev in s.failures],
         "ground": s.ground_height(), "lost_threshold": s.lost_threshold, "degraded_fraction": s.degraded_fraction,
         "latency_compensation": s.latency_compensation,
-        "motor_model": s.uses_motor_model if s.controller == "mpc" else None,
+        "motor_model": s.uses_motor_model if s.controller.partition("+")[0] in ("mpc", "lqr") else None,
+        "rotor_aerodynamics": s.rotor_aerodynamics if s.controller == "mpc" else None,
     }

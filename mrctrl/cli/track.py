@@ -4,8 +4,8 @@
                  [--airframe NAME|FILE.toml] [--tilt DEG] [--scheme radial|tangential] [--duration S]
                  [--plant ideal|realistic|FILE.toml] [--delay none|measured|SECONDS] [--fail-rotor N@T ...]
                  [--detection-delay S] [--ground Z|none] [--lost-threshold M] [--no-observer]
-                 [--no-latency-compensation] [--motor-model auto|on|off] [--period S] [--sensor-noise SIGMA]
-                 [--quiet] [--overwrite] --out DIR
+                 [--no-latency-compensation] [--motor-model auto|on|off] [--rotor-aerodynamics] [--period S]
+                 [--sensor-noise SIGMA] [--quiet] [--overwrite] --out DIR
 
 Writes the run folder ``DIR`` in one piece (files staged, ``manifest.json`` last): ``metrics.json`` (the
 outcome, position_rmse [m], attitude_rmse [rad], max_position_error [m], max_attitude_error [rad],
@@ -78,8 +78,11 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                    help="control period [s] (default 0.02 for mpc, 0.01 for lqr and se3)")
     p.add_argument("--no-observer", action="store_true", help="run without the disturbance observer")
     p.add_argument("--motor-model", choices=("auto", "on", "off"), default="auto",
-                   help="the NMPC predicts with the airframe's motor lag (default auto: when the airframe gives "
-                        "motor dynamics and the plant's rotors lag)")
+                   help="the NMPC predicts with the airframe's motor lag, the LQR's observer explains it (default "
+                        "auto: when the airframe gives motor dynamics and the plant's rotors lag)")
+    p.add_argument("--rotor-aerodynamics", action="store_true",
+                   help="the NMPC predicts with the airframe's nominal rotor drag and inflow (its observer estimates "
+                        "the rest)")
     p.add_argument("--no-latency-compensation", action="store_true",
                    help="act on the measured state as it is (default: predicted over the plant's sensor latency and "
                         "the delay, controllers.latency)")
@@ -87,7 +90,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                    help="one standard deviation for every measured state group (position m, attitude rad, "
                         "velocity m/s, rates rad/s), seeded by --seed; replaces the plant's sensor noise")
     p.add_argument("--delay", default="none", help="computation delay: none (default), measured (the controller's "
-                                                   "wall-clock solve time) or seconds")
+                                                   "solve time, in CPU time) or seconds")
     p.add_argument("--detection-delay", default="0", metavar="S|never",
                    help="time from a --fail-rotor failure until the controller is told (default 0)")
     p.add_argument("--lost-threshold", type=float, default=1.0,
@@ -121,6 +124,7 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
                             airframe=airframe, duration=args.duration, observer=not args.no_observer,
                             latency_compensation=not args.no_latency_compensation,
                             motor_model={"auto": None, "on": True, "off": False}[args.motor_model],
+                            rotor_aerodynamics=args.rotor_aerodynamics,
                             sensor_noise=args.sensor_noise, authority_threshold=args.authority_threshold,
                             plant=args.plant, delay=args.delay, failures=failures,
                             ground=parse_ground(args.ground, "default"), lost_threshold=args.lost_threshold, **kw)
