@@ -13,9 +13,10 @@ have dynamics. Two integrators:
 Inputs are either an :class:`RpmSchedule` (open loop, e.g. the paper's Table 2) or a
 :class:`~mrctrl.protocols.Controller` run every ``controller.period`` with a zero-order hold. What reaches the
 motors is the command clipped to the rotor limits, after the :class:`~mrctrl.plant.Delay` (``none``: at the
-control instant; ``fixed``; ``measured``: after the controller's wall-clock solve time, a late solve holding the
-previous command), with failed rotors (:class:`~mrctrl.plant.RotorFailureEvent`, from their failure time on)
-at zero. The controller sees the plant's :class:`~mrctrl.plant.SensorModel` measurement.
+control instant; ``fixed``; ``measured``: after the controller's solve time, its CPU time in the simulating
+thread, a late solve holding the previous command), with failed rotors
+(:class:`~mrctrl.plant.RotorFailureEvent`, from their failure time on) at zero. The controller sees the plant's
+:class:`~mrctrl.plant.SensorModel` measurement.
 
 A controller runs one Python ``step`` call per control period, or -- when it offers its step as a CasADi
 Function (:class:`~mrctrl.protocols.CompiledController`, e.g. the LQR and the SE(3) controller of
@@ -137,15 +138,18 @@ class SimulationResult(Result):
         the rotor limits and failures; the last row repeats); rotor_speed: (N, n) actual rotor speeds
         [rad/s] (the motors' state when they have dynamics, else sqrt of omega_squared); wind: (N, 3) air
         velocity in E [m/s]; status: ExitStatus; message: why it ended; airframe: the nominal airframe;
-        method: integrator name; wall_time [s]; controller_log: one dict per control step: t, solve_time [s],
-        status, fallback (when the controller reports them), applied_at [s] (when its command reached the
-        motors; None when a late solve was dropped), late (the solve took longer than the period, with
-        ``delay="measured"``); plant: the :class:`~mrctrl.plant.PlantModel`; vehicle: the true (dispersed)
-        vehicle or None when it is the nominal airframe; delay: the :class:`~mrctrl.plant.Delay`;
-        failures: the rotor failures; ground: the ground plane's height in E [m] or None; loop: how the
-        controller ran: ``"python"`` (one Python call per control step), ``"compiled"`` (blocks of control
-        periods in one compiled call, :mod:`mrctrl.closed_loop`; ``solve_time`` in the log is then the block's
-        wall time divided by its control steps, plant steps included) or ``"open"`` (an rpm schedule);
+        method: integrator name; wall_time [s]; controller_log: one dict per control step: t, solve_time [s]
+        (the CPU time of the controller's step in the simulating thread, ``time.thread_time``: what the
+        controller computed, independent of the machine's load; deadlines and the ``measured`` delay use it),
+        wall_time [s] (the same step's wall-clock time, which load and preemption lengthen), status, fallback
+        (when the controller reports them), applied_at [s] (when its command reached the motors; None when a
+        late solve was dropped), late (the solve took longer than the period, with ``delay="measured"``);
+        plant: the :class:`~mrctrl.plant.PlantModel`; vehicle: the true (dispersed) vehicle or None when it is
+        the nominal airframe; delay: the :class:`~mrctrl.plant.Delay`; failures: the rotor failures; ground: the
+        ground plane's height in E [m] or None; loop: how the controller ran: ``"python"`` (one Python call per
+        control step), ``"compiled"`` (blocks of control periods in one compiled call, :mod:`mrctrl.closed_loop`;
+        ``solve_time`` and ``wall_time`` in the log are then the block's divided by its control steps, plant
+        steps included) or ``"open"`` (an rpm schedule);
         loop_note: why the Python loop ran for a controller (empty when the compiled loop ran).
     """
 
@@ -547,18 +551,13 @@ def _command(out: Any, n: int) -> tuple[np.ndarray | None, str]:
 
 def _log_entry(out: Any, t: float) -> dict[str, Any]:
     entry: dict[str, Any] = {"t": float(t)}
-    for key in ("solve_time", "status", "fallback"):
+    for key in ("status", "fallback"):
         try:
             val = getattr(out, key)
         except Exception:  # noqa: BLE001 - optional diagnostics of a controller's answer
             continue
         if isinstance(val, enum.Enum):
             val = val.value
-        if key == "solve_time":
-            try:
-                val = float(val)
-            except (TypeError, ValueError):
-                continue
         if key == "fallback":
             val = bool(val)
         entry[key] = val
@@ -580,7 +579,7 @@ def _compiled_law(controller: Any, loop: str, method: str, plant: PlantModel, de
         reasons.append(f"the plant {plant.name!r} has sensors (noise, bias, sampling or latency) drawn per control "
                        "step in Python")
     if delay.kind == "measured":
-        reasons.append("delay 'measured' needs each control step's wall-clock time")
+        reasons.append("delay 'measured' needs each control step's own CPU time")
     if events:
         reasons.append("rotor failures mid-flight run in Python")
     if reasons:
@@ -651,9 +650,9 @@ def _run_compiled(law: CompiledLaw, runner: BlockRunner, integ: _Integrator, sta
         runner.W[ks:] = wind_grid[k0 + ks - 1]
         runner.D[:ks] = dist_grid[k0:k0 + ks]
         runner.D[ks:] = dist_grid[k0 + ks - 1]
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         returned = runner()
-        solve = (time.perf_counter() - start) / count
+        solve, wall = (time.thread_time() - cpu) / count, (time.perf_counter() - start) / count
         if returned != 0:  # the outputs are not to be trusted: end the run where the block began, said
             return (ExitStatus.CONTROLLER_ERROR, f"the compiled closed loop failed (return code {returned}) in the "
                     f"block starting at t = {instants[j]:.4g} s", k0, c)
@@ -674,7 +673,8 @@ def _run_compiled(law: CompiledLaw, runner: BlockRunner, integ: _Integrator, sta
                                 np.where(valid_codes, codes[:logged], len(statuses)).astype(int).tolist(),
                                 strict=True):
             value, fallback = statuses[code]
-            log.append({"t": tk, "solve_time": solve, "status": value, "fallback": fallback, "applied_at": at})
+            log.append({"t": tk, "solve_time": solve, "wall_time": wall, "status": value, "fallback": fallback,
+                        "applied_at": at})
         if error:
             del log[-1]["applied_at"]  # the Python loop logs a bad command without applying it
             kept = q_u * per
@@ -755,17 +755,17 @@ def simulate(
     (default): compiled when possible, else the Python loop (``result.loop`` and ``result.loop_note`` say
     which ran and why). The compiled loop needs: the ``rk4`` method, sensors that see the true state
     (``SensorModel.ideal``: noise, bias, sampling and latency are drawn per control step in Python), no
-    ``measured`` delay (it needs the wall-clock time of each step; a fixed delay is a delay line inside the
+    ``measured`` delay (it needs the CPU time of each step; a fixed delay is a delay line inside the
     block), no rotor failures (the failure and the controller switch of a
     :class:`~controllers.tracking.failover.FailoverController` run in Python), and a controller whose
     ``compiled_law()`` does not raise :class:`~mrctrl.closed_loop.NotCompilable`. Motor dynamics, rotor
     aerodynamics and parameter dispersion are fine: the plant is a parametric CasADi Function. The compiled
     loop gives the Python loop's result (states, commands, statuses, the end of the run: the block's samples
     are checked and the run cut at the first bad one, the controller log up to that control step), except
-    that ``solve_time`` is the block's wall time divided by its control steps (it includes the plant steps; a
-    per-step solve time does not exist in a compiled block) and the controller's own state is written back
-    after the run (``CompiledLaw.store_state``). A compiled call that returns an error code (its outputs are
-    then not used) ends the run as ``controller_error`` where its block began.
+    that ``solve_time`` (and ``wall_time``) is the block's CPU (wall) time divided by its control steps (it
+    includes the plant steps; a per-step solve time does not exist in a compiled block) and the controller's
+    own state is written back after the run (``CompiledLaw.store_state``). A compiled call that returns an error
+    code (its outputs are then not used) ends the run as ``controller_error`` where its block began.
     """
     if not isinstance(airframe, Airframe):
         raise InputError(f"airframe must be an mrctrl Airframe, got {type(airframe).__name__}")
@@ -903,15 +903,16 @@ def simulate(
             meas = sensors.measure(states, k0, dt)
             if observe is not None:
                 observe(float(t[k0]), sensors.telemetry(states, inputs, k0, dt, airframe.omega_max))
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.thread_time()
             try:
                 out = controller.step(float(t[k0]), meas)
             except Exception as exc:  # noqa: BLE001 - a controller bug ends the run with a status, not a crash
                 status, message = ExitStatus.CONTROLLER_ERROR, f"controller raised {type(exc).__name__}: {exc}"
                 last = k0
                 break
-            solve = time.perf_counter() - start
+            solve = time.thread_time() - cpu  # the controller's compute, whatever else runs on the machine
             entry = _log_entry(out, t[k0])
+            entry["solve_time"], entry["wall_time"] = solve, time.perf_counter() - start
             u, why_bad = _command(out, n)
             if u is None:
                 log.append(entry)

@@ -22,6 +22,7 @@ import analysis
 from controllers.campaign import COLUMNS, CampaignInterrupted, CampaignStatus, load_spec, run_campaign
 from controllers.campaign import run as campaign_run
 from controllers.tracking import TrackingMetrics, load_metrics, run_scenario
+from controllers.tracking.metrics import TIMING_METRICS
 from mrctrl.cli import main
 from mrctrl.errors import InputError
 from mrctrl.outcome import Outcome
@@ -43,8 +44,7 @@ preset = "default"
 tilt = 20
 scheme = "tangential"
 """
-TIMING = {"solve_time_median", "solve_time_p95", "solve_time_p99", "solve_time_max", "deadline_misses",
-          "deadline_miss_fraction"}
+TIMING = TIMING_METRICS | {"deadline_misses", "deadline_miss_fraction"}
 """Metrics that depend on the machine's speed (the rest must be identical)."""
 SAME = [f for f in TrackingMetrics.__dataclass_fields__ if f not in TIMING]
 

@@ -50,7 +50,7 @@ def _pair(af, cls, duration, **kwargs):
 
 
 def _agree(a, b, tol=1e-9):
-    """The compiled run b gives the Python run a: outcome, grid, states, commands, the log (but solve_time)."""
+    """The compiled run b gives the Python run a: outcome, grid, states, commands, the log (but the times)."""
     assert a.loop == "python" and b.loop == "compiled" and b.loop_note == ""
     assert a.status is b.status and a.message == b.message
     assert a.t.shape == b.t.shape and np.array_equal(a.t, b.t)
@@ -61,8 +61,9 @@ def _agree(a, b, tol=1e-9):
     assert np.all(np.isfinite(b.omega_squared))
     assert len(a.controller_log) == len(b.controller_log)
     for ea, eb in zip(a.controller_log, b.controller_log, strict=True):
-        assert {k: v for k, v in ea.items() if k != "solve_time"} == {k: v for k, v in eb.items() if k != "solve_time"}
-        assert eb["solve_time"] >= 0
+        times = ("solve_time", "wall_time")
+        assert {k: v for k, v in ea.items() if k not in times} == {k: v for k, v in eb.items() if k not in times}
+        assert eb["solve_time"] >= 0 and eb["wall_time"] >= 0
 
 
 @pytest.mark.parametrize("kind", list(CONTROLLERS))

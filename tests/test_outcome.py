@@ -28,16 +28,18 @@ HOVER = hover_trim(FLAT).omega_squared
 
 
 class _Hover:
-    """A controller holding the hover command; ``answer(t)`` can replace it."""
+    """A controller holding the hover command; ``answer(t)`` can replace it; ``compute`` [s] of CPU time per
+    step (the simulator charges CPU time, not waiting)."""
 
-    def __init__(self, period=0.01, answer=None, sleep=0.0):
+    def __init__(self, period=0.01, answer=None, compute=0.0):
         self.period = period
         self.answer = answer
-        self.sleep = sleep
+        self.compute = compute
 
     def step(self, t, state):
-        if self.sleep:
-            time.sleep(self.sleep)
+        end = time.thread_time() + self.compute
+        while time.thread_time() < end:
+            pass
         return HOVER.copy() if self.answer is None else self.answer(t)
 
 
@@ -63,7 +65,7 @@ def test_each_outcome_class_from_a_constructed_case():
     assert outcome is Outcome.TRACKING_LOST and "1.5 m" in reason
     assert _outcome(held, fallback_fraction=0.06) is Outcome.DEGRADED
     assert _outcome(held, fallback_fraction=0.05) is Outcome.COMPLETED  # "above" the fraction
-    slow = simulate(FLAT, 0.2, controller=_Hover(period=0.01, sleep=0.012), delay="measured")
+    slow = simulate(FLAT, 0.2, controller=_Hover(period=0.01, compute=0.012), delay="measured")
     assert all(e["late"] for e in slow.controller_log)
     assert _outcome(slow, deadline_miss_fraction=1.0) is Outcome.DEGRADED
     assert _outcome(held, deadline_miss_fraction=1.0) is Outcome.COMPLETED  # misses count with "measured" only

@@ -5,7 +5,11 @@
         frame independent) over every plant sample;
     saturation_time [s], saturation_fraction: time with at least one working rotor at its speed limit
         (within 0.1 % of the omega^2 range);
-    solve_time_median / _p95 / _p99 / _max [s]: wall time of the controller steps;
+    solve_time_median / _p95 / _p99 / _max [s]: CPU time of the controller steps (the simulating thread's,
+        :attr:`mrctrl.simulation.SimulationResult.controller_log`): what the controller computed, the same on
+        a loaded machine as on a quiet one;
+    step_wall_time_median / _p99 [s]: the same steps' wall-clock time, which machine load lengthens (kept for
+        comparison; no outcome depends on it);
     deadline_misses: control steps whose solve time exceeded the control period (with the ``measured`` delay:
         the solves the simulator found late, whose command was dropped); deadline_miss_fraction;
     fallbacks: control steps that applied a fallback command; fallback_fraction; control_steps;
@@ -32,9 +36,14 @@ SATURATION_MARGIN = 1e-3  # fraction of the omega^2 range counted as "at the lim
 METRIC_UNITS: dict[str, str] = {
     "position_rmse": "m", "max_position_error": "m", "attitude_rmse": "rad", "max_attitude_error": "rad",
     "saturation_time": "s", "saturation_fraction": "1", "solve_time_median": "s", "solve_time_p95": "s",
-    "solve_time_p99": "s", "solve_time_max": "s", "deadline_misses": "count", "deadline_miss_fraction": "1",
+    "solve_time_p99": "s", "solve_time_max": "s", "step_wall_time_median": "s", "step_wall_time_p99": "s",
+    "deadline_misses": "count", "deadline_miss_fraction": "1",
     "fallbacks": "count", "fallback_fraction": "1", "control_steps": "count", "duration": "s", "control_period": "s",
 }
+TIMING_METRICS: frozenset[str] = frozenset({"solve_time_median", "solve_time_p95", "solve_time_p99", "solve_time_max",
+                                            "step_wall_time_median", "step_wall_time_p99"})
+"""The metrics that are timings of this machine (they differ between two runs of the same scenario; every other
+metric, the deadline misses included, is the same on a loaded machine, :mod:`mrctrl.simulation`)."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +60,8 @@ class TrackingMetrics:
     solve_time_p95: float
     solve_time_p99: float
     solve_time_max: float
+    step_wall_time_median: float
+    step_wall_time_p99: float
     deadline_misses: int
     deadline_miss_fraction: float
     fallbacks: int
@@ -119,6 +130,7 @@ def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, refer
     sat_time = float(np.sum(dt[sat]))
     log = sim.controller_log
     solve = np.array([float(e["solve_time"]) for e in log if "solve_time" in e], dtype=float)
+    wall = np.array([float(e["wall_time"]) for e in log if "wall_time" in e], dtype=float)
     fallbacks = int(sum(bool(e.get("fallback", False)) for e in log))
     if sim.delay.kind == "measured":
         misses = int(sum(bool(e.get("late", False)) for e in log))
@@ -139,6 +151,8 @@ def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, refer
         saturation_fraction=sat_time / duration if duration > 0 else 0.0,
         solve_time_median=pct(50), solve_time_p95=pct(95), solve_time_p99=pct(99),
         solve_time_max=float(np.max(solve)) if solve.size else float("nan"),
+        step_wall_time_median=float(np.percentile(wall, 50)) if wall.size else float("nan"),
+        step_wall_time_p99=float(np.percentile(wall, 99)) if wall.size else float("nan"),
         deadline_misses=misses,
         deadline_miss_fraction=miss_fraction,
         fallbacks=fallbacks,
