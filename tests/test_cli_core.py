@@ -88,3 +88,18 @@ def test_help_imports_no_numerical_library():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "", f"building the parser imported {proc.stdout.strip()}"
+
+
+@pytest.mark.parametrize("argv", [
+    ["track", "--trajectory", "hover", "--duration", "0.5", "--controller", "lqr"],
+    ["report", "controllability"], ["simulate", "--scenario", "paper-table2"], ["export", "px4"],
+    ["export", "c", "--allocator"], ["export", "c", "--mpc"], ["paper", "--only", "model"]],
+    ids=lambda a: " ".join(a[:3]))
+def test_an_out_folder_that_cannot_be_written_is_refused_before_any_work(argv, tmp_path, capsys):
+    """Issue 21 item 3: --out under a regular file is one line naming it, exit 2, for every command that
+    writes (export c gave a NotADirectoryError traceback after generating the code)."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert main([*argv, "--out", str(blocker / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "which is a file" in err[0] and str(blocker) in err[0]

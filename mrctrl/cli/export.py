@@ -130,6 +130,22 @@ def _option(name: str) -> str:
     return "--" + name.replace("_", "-")
 
 
+def _check_export_folder(out: Any) -> None:
+    """Before any work: ``--out`` can hold the export (an existing folder is reused, its earlier export
+    replaced, so only its writability is checked; a new one must not lie under a file or in an unwritable
+    folder)."""
+    import os
+
+    from ..output import check_output_folder
+
+    p = Path(out).expanduser()
+    if p.is_dir():
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise InputError(f"--out {str(p)!r}: the folder is not writable")
+        return
+    check_output_folder(p, option="--out")
+
+
 def run_c(args: argparse.Namespace) -> int:
     """``mrctrl export c``."""
     from .allocate import parse_motor_numbers
@@ -140,6 +156,7 @@ def run_c(args: argparse.Namespace) -> int:
             if given:
                 raise InputError(f"{', '.join(given)} {'does' if len(given) == 1 else 'do'} not apply to "
                                  f"export c {mode}")
+    _check_export_folder(args.out)
     af = airframe_from_args(args)
     failed = parse_motor_numbers(args.failed, af.n_rotors)
     if failed:
