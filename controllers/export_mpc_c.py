@@ -670,8 +670,10 @@ def _observer_settings(mpc: NMPC) -> dict[str, Any]:
         raise InputError(f"the NMPC's observer must be a controllers.observer.DisturbanceObserver to be exported, "
                          f"got {type(obs).__name__}")
     if obs.motor is not None:
-        raise InputError("the NMPC's observer has a motor model (DisturbanceObserver motor_model=True), which the C "
-                         "export does not carry: export an NMPC whose observer has none")
+        raise InputError("the NMPC's observer has a motor model (DisturbanceObserver motor_model=True; an NMPC with "
+                         "motor_model builds one for vehicles like the 30 g quadrotor, controllers.observer."
+                         "fast_torque_observer), which the C export does not carry: export an NMPC built with "
+                         "observer=ObserverConfig() (the observer without it) or observer=False")
     cfg = obs.config
     return {"observer": 1, "mass": float(obs.airframe.mass), "tau_force": obs.force_time_constant,
             "tau_torque": obs.torque_time_constant, "estimate_torque": int(bool(cfg.estimate_torque)),

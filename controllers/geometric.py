@@ -96,7 +96,7 @@ from .common import (
 )
 from .compiled_loop import all_finite, build_law
 from .latency import LatencyConfig, LatencyPredictor, make_predictor, recorded_step
-from .observer import DisturbanceObserver, ObserverConfig, make_observer
+from .observer import DisturbanceObserver, ObserverConfig, fast_torque_observer, make_observer
 from .targets import relieved_attitude
 
 MODES: tuple[str, ...] = ("auto", "full_pose", "thrust_vectoring")
@@ -206,13 +206,18 @@ class GeometricController:
         latency: a :class:`~controllers.latency.LatencyConfig` (or a ready predictor): the law acts on the
             measured state predicted over the sensor latency and the computation delay
             (:mod:`controllers.latency`); None: on the measurement as it is.
+        motor_model: the rotors lag as the airframe says (tracking runs:
+            :func:`controllers.mpc.config.motor_model_default`): the default observer becomes
+            :func:`controllers.observer.fast_torque_observer`'s where the vehicle's authority asks for a torque
+            estimate faster than an unmodelled lag allows (the 30 g quadrotor); elsewhere it stays, SE(3) flying
+            the hexarotor better with it (3.2 against 5.0 cm RMSE on the realistic figure-eight, 3 seeds).
     """
 
     def __init__(self, airframe: Airframe, reference: Any = None, period: float = 0.01,
                  gains: GeometricGains | None = None, allocator: Allocator | None = None,
                  observer: DisturbanceObserver | ObserverConfig | bool | None = True, mode: str = "auto",
-                 authority_threshold: float | None = None, latency: LatencyConfig | LatencyPredictor | None = None
-                 ) -> None:
+                 authority_threshold: float | None = None, latency: LatencyConfig | LatencyPredictor | None = None,
+                 motor_model: bool = False) -> None:
         self.period, self.reference = check_controller_arguments(airframe, period, reference)
         self.airframe = airframe
         self.gains = GeometricGains() if gains is None else gains
@@ -228,7 +233,8 @@ class GeometricController:
         self.allocator = default_allocator(airframe) if allocator is None else allocator
         if not callable(getattr(self.allocator, "allocate", None)):
             raise InputError(f"allocator must have an allocate(wrench) method, got {type(self.allocator).__name__}")
-        self.observer = make_observer(airframe, self.period, observer)
+        self.observer = make_observer(airframe, self.period,
+                                      fast_torque_observer(airframe, self.period, observer, motor_model))
         self.predictor = make_predictor(airframe, self.period, latency)
 
         self.hover_command = hover_trim(airframe).omega_squared.copy()

@@ -68,7 +68,7 @@ from .common import (
 )
 from .compiled_loop import all_finite, build_law, yaw_wrap
 from .latency import LatencyConfig, LatencyPredictor, make_predictor, recorded_step
-from .observer import DisturbanceObserver, ObserverConfig, make_observer
+from .observer import DisturbanceObserver, ObserverConfig, fast_torque_observer, make_observer
 from .targets import TargetGenerator
 
 
@@ -135,9 +135,10 @@ class LQRController:
         latency: a :class:`~controllers.latency.LatencyConfig` (or a ready predictor): the law acts on the
             measured state predicted over the sensor latency and the computation delay
             (:mod:`controllers.latency`); None: on the measurement as it is.
-        motor_model: the observer it builds explains the rotors' lag with the airframe's motor dynamics and
-            estimates the torque fast (:class:`~controllers.observer.DisturbanceObserver` ``motor_model``); for
-            vehicles whose rotors lag (tracking runs: :func:`controllers.mpc.config.motor_model_default`).
+        motor_model: the rotors lag as the airframe says (tracking runs:
+            :func:`controllers.mpc.config.motor_model_default`): the default observer becomes
+            :func:`controllers.observer.fast_torque_observer`'s where the vehicle's authority asks for a torque
+            estimate faster than an unmodelled lag allows (the 30 g quadrotor), as for SE(3) and the NMPC.
 
     ``full_pose`` tells which law the verdict chose (module docstring).
     """
@@ -156,7 +157,8 @@ class LQRController:
         if not isinstance(self.weights, LQRWeights):
             raise InputError(f"weights must be an LQRWeights, got {type(self.weights).__name__}")
         self.allocator = default_allocator(airframe) if allocator is None else allocator
-        self.observer = make_observer(airframe, self.period, observer, motor_model)
+        self.observer = make_observer(airframe, self.period,
+                                      fast_torque_observer(airframe, self.period, observer, motor_model))
         self.predictor = make_predictor(airframe, self.period, latency)
         cap = capability(airframe, authority_threshold)
         self.full_pose = cap.full_pose

@@ -21,9 +21,9 @@ Motor lag (``motor_model=True``)
     it is given and predicts with the exact mean of ``omega^2`` over the interval,
     ``w_c^2 + 2 w_c dw (tau/h)(1 - a) + dw^2 (tau/2h)(1 - a^2)``, ``dw = w_0 - w_c``, ``a = exp(-h/tau)``, and
     the lag's end value ``w_c + dw a`` for the next interval (a slew limit is not modelled here). The lag is
-    then no longer taken for a disturbance and the torque estimate can be fast (:class:`ObserverConfig`): the
-    LQR needs that on small vehicles, whose dispersion torque is as large a share of their authority as a big
-    one's but whose attitude loop the motor lag bounds (bench/README.md, "Real-vehicle control").
+    then no longer taken for a disturbance and the torque estimate can be fast (:class:`ObserverConfig`): small
+    vehicles need that, whose dispersion torque is as large a share of their authority as a big one's, and so
+    a larger angular acceleration (:func:`fast_torque_observer`; bench/README.md, "Real-vehicle control").
 """
 
 from __future__ import annotations
@@ -182,6 +182,51 @@ class DisturbanceObserver:
             self._steps[h] = _BufferedStep(self._model.rk4_step(h, self.substeps, attitude="quaternion"),
                                            self.airframe.n_rotors)
         return self._steps[h]
+
+
+AUTHORITY_TIME = 62.0
+"""rad/s: the torque estimate's time constant times the roll/pitch angular authority on the paper's hexarotor
+(0.5 s at 123 rad/s^2), the reference of :func:`authority_torque_time_constant`."""
+
+
+def authority_torque_time_constant(airframe: Airframe) -> float:
+    """A torque-estimate time constant [s] that scales with the vehicle's angular authority: ``max(0.1 s,
+    1.5 tau_m, AUTHORITY_TIME / alpha)``, alpha the smaller of the roll and pitch angular accelerations the
+    rotors can give [rad/s^2] (:attr:`mrctrl.capability.Capability.max_torque_unconstrained` over the inertia).
+
+    Why: a dispersed centre of gravity and thrust give every vehicle of the zoo a torque of about the same share
+    of its authority (2.6 %), so a vehicle with 5x the hexarotor's authority per inertia (the 30 g quadrotor) has
+    5x its angular disturbance, which an attitude loop of fixed natural frequency (SE(3)'s) only holds if the
+    estimate converges 5x faster. The floor is the observer with the motor lag in its model."""
+    cap = capability(airframe)
+    J = airframe.inertia_matrix
+    torque = cap.max_torque_unconstrained
+    alpha = min(min(torque["+x"], torque["-x"]) / J[0, 0], min(torque["+y"], torque["-y"]) / J[1, 1])
+    tau_m = 0.0 if airframe.motor is None else airframe.motor.time_constant
+    return max(0.1, 1.5 * tau_m, AUTHORITY_TIME / alpha) if alpha > 0 else math.inf
+
+
+def fast_torque_observer(airframe: Airframe, period: float, observer: Any, motor_model: bool,
+                         rotor_aerodynamics: bool = False) -> Any:
+    """The observer SE(3) and the NMPC build (``observer`` as :func:`make_observer` takes it): for the default
+    observer (``True``) on rotors that lag (``motor_model``), where the authority-scaled torque estimate
+    (:func:`authority_torque_time_constant`) must be faster than an observer that does not model the lag allows
+    (``8 tau_m``, :class:`ObserverConfig`), a :class:`DisturbanceObserver` with the lag in its model and that
+    time constant (the 30 g quadrotor of the zoo: 0.11 s; ``rotor_aerodynamics`` as in
+    :class:`DisturbanceObserver`); otherwise ``observer`` unchanged. The default
+    observer stays where it can: the three controllers fly the hexarotor better with it (its estimate of the
+    unmodelled lag acts as lag compensation), and it is robust to rotors slower than the airframe says, where a
+    fast estimate with the wrong lag is not (the LQR on 50/100 ms motors its airframe calls 30/60 ms: 0.7 cm
+    against 17 cm RMSE; bench/README.md)."""
+    if not isinstance(motor_model, bool):
+        raise InputError(f"motor_model must be True or False, got {motor_model!r}")
+    if observer is not True or not motor_model or airframe.motor is None or airframe.motor.ideal:
+        return observer
+    tau = authority_torque_time_constant(airframe)
+    if tau >= 8.0 * airframe.motor.time_constant:
+        return observer
+    return DisturbanceObserver(airframe, period, ObserverConfig(torque_time_constant=tau), motor_model=True,
+                               rotor_aerodynamics=rotor_aerodynamics)
 
 
 def make_observer(airframe: Airframe, period: float, observer: Any, motor_model: bool = False,

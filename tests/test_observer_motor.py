@@ -70,3 +70,37 @@ def test_the_lqr_builds_the_motor_aware_observer_and_falls_back_to_the_python_lo
     with pytest.raises(NotCompilable, match="motor model"):
         c.compiled_law()
     assert LQRController(MICRO).observer.motor is None
+
+
+def test_se3_models_the_lag_only_where_its_authority_asks_for_a_fast_torque_estimate():
+    """authority_torque_time_constant: 62 rad/s over the roll/pitch authority (0.5 s on the paper's hexarotor);
+    SE(3) with motor_model builds the lag-aware observer where that is below 8 tau_m (the unmodelled lag's
+    floor): on the 30 g quadrotor only, among the zoo."""
+    from controllers.geometric import GeometricController
+    from controllers.observer import AUTHORITY_TIME, authority_torque_time_constant
+    from mrctrl.capability import capability
+
+    zoo = airframes.zoo()
+    hexa = zoo["hexa_flat"]
+    alpha = capability(hexa).max_torque_unconstrained["+y"] / hexa.inertia_matrix[1, 1]
+    assert authority_torque_time_constant(hexa) == pytest.approx(AUTHORITY_TIME / alpha) == pytest.approx(0.5, 0.01)
+    lagged = {label for label, af in zoo.items()
+              if GeometricController(af, motor_model=True).observer.motor is not None}
+    assert lagged == {"micro_quad"}
+    c = GeometricController(MICRO, motor_model=True)
+    expected = max(0.1, 1.5 * 0.072, authority_torque_time_constant(MICRO))
+    assert c.observer.torque_time_constant == pytest.approx(expected)
+    assert GeometricController(MICRO).observer.motor is None  # the ideal plant's rotors do not lag
+
+
+def test_the_nmpc_with_motor_states_gets_the_fast_torque_observer_on_the_30_g_quadrotor_only():
+    from controllers.mpc import NMPC
+    from controllers.observer import ObserverConfig
+
+    assert NMPC(MICRO, motor_model=True).observer.motor == MICRO.motor
+    assert NMPC(MICRO).observer.motor is None
+    assert NMPC(MICRO, motor_model=True, observer=ObserverConfig()).observer.motor is None  # asked for the plain one
+    hexa = airframes.default(tilt_deg=20, scheme="tangential")
+    assert NMPC(hexa, motor_model=True).observer.motor is None
+    aero = NMPC(MICRO, motor_model=True, rotor_aerodynamics=True).observer
+    assert aero.motor is not None and aero.rotor_aerodynamics

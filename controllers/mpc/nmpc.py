@@ -34,7 +34,7 @@ from mrctrl.errors import InputError, SolverError
 from mrctrl.references import Hover
 
 from ..latency import LatencyConfig, LatencyPredictor, make_predictor
-from ..observer import DisturbanceObserver, ObserverConfig, make_observer
+from ..observer import DisturbanceObserver, ObserverConfig, fast_torque_observer, make_observer
 from ..targets import TargetGenerator
 from .backend import BackendSolution, SolveInputs
 from .config import MPCConfig, MPCWeights
@@ -80,8 +80,8 @@ class NMPC:
             ``"fatrop"`` (:mod:`controllers.mpc.solvers`).
         rate_limit: |d(omega^2)/dt| bound [rad^2/s^3] or None.
         observer: a :class:`DisturbanceObserver`, an :class:`ObserverConfig`, True (default: the default
-            observer, as in ``mrctrl track``) or None/False (none); its estimate feeds the disturbance parameter in
-            :meth:`step`.
+            observer, as in ``mrctrl track``; with ``motor_model``, :func:`controllers.observer.fast_torque_observer`)
+            or None/False (none); its estimate feeds the disturbance parameter in :meth:`step`.
         control_period, max_tilt_deg, idle_speed_fraction, max_iterations, tolerance, max_solve_time,
         compile, raise_on_failure, authority_threshold, recovery, recovery_iterations, recovery_time,
         motor_model, rotor_aerodynamics: see :class:`MPCConfig`.
@@ -173,7 +173,9 @@ class NMPC:
         if wind_arr.shape != (3,) or not np.all(np.isfinite(wind_arr)):
             raise InputError(f"wind must be 3 finite numbers [m/s], got {wind!r}")
         self.wind = wind_arr
-        self.observer = make_observer(self.airframe, self.period, observer,
+        self.observer = make_observer(self.airframe, self.period,
+                                      fast_torque_observer(self.airframe, self.period, observer, config.motor_model,
+                                                           config.rotor_aerodynamics),
                                       rotor_aerodynamics=config.rotor_aerodynamics)
         self.predictor = make_predictor(self.airframe, self.period, latency)
         self._motor: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, z(t), command from t), normalised

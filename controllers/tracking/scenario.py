@@ -74,9 +74,9 @@ class TrackingScenario:
         lost_threshold, degraded_fraction: the outcome rules (:class:`mrctrl.outcome.OutcomeRules`).
         authority_threshold: the actuation verdict's threshold (:func:`mrctrl.capability.capability`).
         motor_model: the controller models the airframe's motor lag: the NMPC in its prediction
-            (:attr:`MPCConfig.motor_model`), the LQR in its disturbance observer (``LQRController``
-            ``motor_model``; SE(3) has none: its stiffer attitude loop does better with the slow observer,
-            bench/README.md); None: when the airframe gives motor dynamics and the plant's rotors lag
+            (:attr:`MPCConfig.motor_model`), and all three in their observer where the vehicle's authority asks
+            for a fast torque estimate (:func:`controllers.observer.fast_torque_observer`); None: when the
+            airframe gives motor dynamics and the plant's rotors lag
             (:func:`controllers.mpc.config.motor_model_default`).
         rotor_aerodynamics: the NMPC predicts with the airframe's nominal rotor drag and inflow, and its
             observer estimates only the rest (:attr:`MPCConfig.rotor_aerodynamics`; off by default: on the
@@ -214,7 +214,8 @@ class TrackingScenario:
                                        motor_model=self.uses_motor_model)
         elif base == "se3":
             outer = GeometricController(airframe, reference, period=self.lqr_period, observer=observer,
-                                        authority_threshold=threshold, latency=latency)
+                                        authority_threshold=threshold, latency=latency,
+                                        motor_model=self.uses_motor_model)
         else:
             outer = None
         if outer is not None:
@@ -276,6 +277,6 @@ def scenario_dict(s: TrackingScenario) -> dict[str, Any]:
         "failures": [{"motor": ev.motor, "time": ev.time, "detection_delay": ev.detection_delay} for ev in s.failures],
         "ground": s.ground_height(), "lost_threshold": s.lost_threshold, "degraded_fraction": s.degraded_fraction,
         "latency_compensation": s.latency_compensation,
-        "motor_model": s.uses_motor_model if s.controller.partition("+")[0] in ("mpc", "lqr") else None,
+        "motor_model": s.uses_motor_model,
         "rotor_aerodynamics": s.rotor_aerodynamics if s.controller == "mpc" else None,
     }
