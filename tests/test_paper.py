@@ -26,3 +26,5 @@ def test_paper_job_end_to_end(paper_dir):
     missing = [link for link in links if not link.startswith("http") and not (out / link).exists()]
     assert not missing, missing
     assert "3480" in index and "Table 2" in index
+    # issue 19's campaigns, shown from the stored summary and said to be one (controllers.mpc.evidence)
+    assert "Real-vehicle control: 20-seed campaigns" in index and "A stored measurement" in index

@@ -20,6 +20,7 @@ from mrctrl.results import json_safe
 from mrctrl.sections import Section, paper_airframes
 
 from ..tracking import TrackingResult, TrackingScenario, run_scenario, write_outputs
+from .evidence import evidence_lines, load_evidence
 
 TILT_DEG = 20.0
 FIGURE8_GUST = "dryden:moderate"
@@ -205,6 +206,8 @@ def paper_section(out_dir: Path, progress: bool = True, airframe: Airframe | Non
                               realism_result.wall_time)
     spread_lines, groups = _spread_section(spread, out_dir, spread_result.wall_time)
     lines += spread_lines
+    if airframe is None:  # the stored campaigns flew the paper's hexarotor
+        lines += evidence_lines(load_evidence())
     keep = ["controller", "plant", "delay", "seed", "status", "outcome", "outcome_reason", "position_rmse",
             "max_position_error", "solve_time_median", "solve_time_p95", "deadline_misses", "control_steps",
             "fallback_fraction", "command"]
@@ -323,7 +326,7 @@ def _realism_section(df: Any, out_dir: Path, label: str, load: float, wall: floa
         f"The figure-eight under moderate Dryden turbulence (seed {SEED}, {REALISM_DURATION:g} s) on the "
         f"{label} design, flown three ways: on the **ideal plant** (the controllers' own model, the commands "
         "applied at once: the runs of the table above), on the ideal plant with the **measured delay** (each "
-        "command reaches the motors after the controller's actual wall-clock solve time on this machine; a solve "
+        "command reaches the motors after the controller's actual solve time, its CPU time, on this machine; a solve "
         "longer than the period holds the previous command and the late one is dropped) and on the **realistic "
         "plant** (`--plant realistic`: the airframe's 30/60 ms motor lag, rotor drag and inflow, dispersed mass, "
         "inertia, centre of gravity and rotor coefficients, noisy and 10 ms late sensors at 100 Hz; see "
