@@ -206,11 +206,8 @@ class GeometricController:
         latency: a :class:`~controllers.latency.LatencyConfig` (or a ready predictor): the law acts on the
             measured state predicted over the sensor latency and the computation delay
             (:mod:`controllers.latency`); None: on the measurement as it is.
-        motor_model: the rotors lag as the airframe says (tracking runs:
-            :func:`controllers.mpc.config.motor_model_default`): the default observer becomes
-            :func:`controllers.observer.fast_torque_observer`'s where the vehicle's authority asks for a torque
-            estimate faster than an unmodelled lag allows (the 30 g quadrotor); elsewhere it stays, SE(3) flying
-            the hexarotor better with it (3.2 against 5.0 cm RMSE on the realistic figure-eight, 3 seeds).
+        motor_model: as for :class:`~controllers.lqr.LQRController` (the observer of
+            :func:`controllers.observer.fast_torque_observer`).
     """
 
     def __init__(self, airframe: Airframe, reference: Any = None, period: float = 0.01,
