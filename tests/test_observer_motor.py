@@ -97,10 +97,13 @@ def test_the_nmpc_with_motor_states_gets_the_fast_torque_observer_on_the_30_g_qu
     from controllers.mpc import NMPC
     from controllers.observer import ObserverConfig
 
-    assert NMPC(MICRO, motor_model=True).observer.motor == MICRO.motor
-    assert NMPC(MICRO).observer.motor is None
-    assert NMPC(MICRO, motor_model=True, observer=ObserverConfig()).observer.motor is None  # asked for the plain one
+    def nmpc(af, **kw):  # the observer is what is checked: no compiled step needed
+        return NMPC(af, compile=False, **kw)
+
+    assert nmpc(MICRO, motor_model=True).observer.motor == MICRO.motor
+    assert nmpc(MICRO).observer.motor is None
+    assert nmpc(MICRO, motor_model=True, observer=ObserverConfig()).observer.motor is None  # asked for the plain one
     hexa = airframes.default(tilt_deg=20, scheme="tangential")
-    assert NMPC(hexa, motor_model=True).observer.motor is None
-    aero = NMPC(MICRO, motor_model=True, rotor_aerodynamics=True).observer
+    assert nmpc(hexa, motor_model=True).observer.motor is None
+    aero = nmpc(MICRO, motor_model=True, rotor_aerodynamics=True).observer
     assert aero.motor is not None and aero.rotor_aerodynamics
