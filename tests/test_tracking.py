@@ -214,3 +214,19 @@ def test_flat_hexarotor_with_a_failed_rotor_still_hovers_through_a_gust():
     m = run_scenario(TrackingScenario(trajectory="hover", gust="1cos:2,1,1", airframe=af, duration=5.0)).metrics
     assert m.completed and m.fallbacks == 0
     assert m.max_position_error < 0.03 and m.max_attitude_error < np.radians(5.0)
+
+
+def test_a_delay_or_a_failure_past_the_end_of_the_run_is_refused_with_a_hint_about_units():
+    """Issue 21 item 4: ``--delay 10`` on a 2 s run and ``--fail-rotor 1@2000`` with ``--duration 2`` were accepted
+    and did nothing (exit 0); now one line and exit 2."""
+    from mrctrl.cli import main
+    from mrctrl.errors import InputError
+    from mrctrl.plant import RotorFailureEvent
+
+    with pytest.raises(InputError, match=r"delay: 10 s is not shorter than the run \(2 s\).*in seconds"):
+        TrackingScenario(trajectory="hover", duration=2.0, delay=10.0)
+    with pytest.raises(InputError, match=r"motor 1 fails at 2000 s, at or after the end of the run \(2 s\)"):
+        TrackingScenario(trajectory="hover", duration=2.0, failures=(RotorFailureEvent(1, 2000.0),))
+    TrackingScenario(trajectory="hover", duration=2.0, delay=0.01, failures=(RotorFailureEvent(1, 1.0),))  # fine
+    assert main(["track", "--trajectory", "hover", "--duration", "2", "--delay", "10", "--out", "unused",
+                 "--quiet"]) == 2

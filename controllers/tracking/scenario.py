@@ -156,6 +156,21 @@ class TrackingScenario:
         self.rules  # noqa: B018 - validates the outcome rules now
         if self.duration is not None:
             positive("TrackingScenario.duration [s]", self.duration)
+        self._check_times_within_the_run()
+
+    def _check_times_within_the_run(self) -> None:
+        """A fixed delay or a rotor failure at or past the end of the run would be accepted and do nothing: refuse
+        them, with a hint about the unit (issue 21, item 4)."""
+        duration = self.simulated_duration()
+        if self.delay.kind == "fixed" and self.delay.seconds >= duration:
+            raise InputError(f"TrackingScenario.delay: {self.delay.seconds:g} s is not shorter than the run "
+                             f"({duration:g} s), so no command would ever reach the motors; the delay is in seconds "
+                             "(10 ms is 0.01)")
+        for ev in self.failures:
+            if ev.time >= duration:
+                raise InputError(f"TrackingScenario.failures: motor {ev.motor} fails at {ev.time:g} s, at or after the "
+                                 f"end of the run ({duration:g} s), so it would never fail; failure times are in "
+                                 "seconds from the start")
 
     def reference(self) -> Any:
         """The reference trajectory object."""
