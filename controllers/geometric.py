@@ -96,7 +96,7 @@ from .common import (
 )
 from .compiled_loop import all_finite, build_law
 from .latency import LatencyConfig, LatencyPredictor, make_predictor, recorded_step
-from .observer import DisturbanceObserver, ObserverConfig, fast_torque_observer, make_observer
+from .observer import DisturbanceObserver, ObserverConfig, make_observer
 from .targets import relieved_attitude
 
 MODES: tuple[str, ...] = ("auto", "full_pose", "thrust_vectoring")
@@ -230,8 +230,7 @@ class GeometricController:
         self.allocator = default_allocator(airframe) if allocator is None else allocator
         if not callable(getattr(self.allocator, "allocate", None)):
             raise InputError(f"allocator must have an allocate(wrench) method, got {type(self.allocator).__name__}")
-        self.observer = make_observer(airframe, self.period,
-                                      fast_torque_observer(airframe, self.period, observer, motor_model))
+        self.observer = make_observer(airframe, self.period, observer, motor_model)
         self.predictor = make_predictor(airframe, self.period, latency)
 
         self.hover_command = hover_trim(airframe).omega_squared.copy()

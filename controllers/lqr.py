@@ -68,7 +68,7 @@ from .common import (
 )
 from .compiled_loop import all_finite, build_law, yaw_wrap
 from .latency import LatencyConfig, LatencyPredictor, make_predictor, recorded_step
-from .observer import DisturbanceObserver, ObserverConfig, fast_torque_observer, make_observer
+from .observer import DisturbanceObserver, ObserverConfig, make_observer
 from .targets import TargetGenerator
 
 
@@ -157,8 +157,7 @@ class LQRController:
         if not isinstance(self.weights, LQRWeights):
             raise InputError(f"weights must be an LQRWeights, got {type(self.weights).__name__}")
         self.allocator = default_allocator(airframe) if allocator is None else allocator
-        self.observer = make_observer(airframe, self.period,
-                                      fast_torque_observer(airframe, self.period, observer, motor_model))
+        self.observer = make_observer(airframe, self.period, observer, motor_model)
         self.predictor = make_predictor(airframe, self.period, latency)
         cap = capability(airframe, authority_threshold)
         self.full_pose = cap.full_pose

@@ -208,7 +208,7 @@ def authority_torque_time_constant(airframe: Airframe) -> float:
 
 def fast_torque_observer(airframe: Airframe, period: float, observer: Any, motor_model: bool,
                          rotor_aerodynamics: bool = False) -> Any:
-    """The observer SE(3) and the NMPC build (``observer`` as :func:`make_observer` takes it): for the default
+    """The observer the three controllers build (``observer`` as :func:`make_observer` takes it): for the default
     observer (``True``) on rotors that lag (``motor_model``), where the authority-scaled torque estimate
     (:func:`authority_torque_time_constant`) must be faster than an observer that does not model the lag allows
     (``8 tau_m``, :class:`ObserverConfig`), a :class:`DisturbanceObserver` with the lag in its model and that
@@ -231,16 +231,17 @@ def fast_torque_observer(airframe: Airframe, period: float, observer: Any, motor
 
 def make_observer(airframe: Airframe, period: float, observer: Any, motor_model: bool = False,
                   rotor_aerodynamics: bool = False) -> DisturbanceObserver | None:
-    """The observer a controller was asked for: ``None``/``False`` (none), ``True`` (default settings), an
-    :class:`ObserverConfig`, or a ready :class:`DisturbanceObserver` (used as is); ``motor_model`` and
-    ``rotor_aerodynamics`` as in :class:`DisturbanceObserver` for the ones built here."""
+    """The observer a controller was asked for: ``None``/``False`` (none), ``True`` (default settings; where the
+    rotors lag, ``motor_model``, the one of :func:`fast_torque_observer`), an :class:`ObserverConfig`, or a ready
+    :class:`DisturbanceObserver` (used as is); ``rotor_aerodynamics`` as in :class:`DisturbanceObserver` for the
+    ones built here."""
+    observer = fast_torque_observer(airframe, period, observer, motor_model, rotor_aerodynamics)
     if observer is None or observer is False:
         return None
     if observer is True:
-        return DisturbanceObserver(airframe, period, motor_model=motor_model, rotor_aerodynamics=rotor_aerodynamics)
+        return DisturbanceObserver(airframe, period, rotor_aerodynamics=rotor_aerodynamics)
     if isinstance(observer, ObserverConfig):
-        return DisturbanceObserver(airframe, period, observer, motor_model=motor_model,
-                                   rotor_aerodynamics=rotor_aerodynamics)
+        return DisturbanceObserver(airframe, period, observer, rotor_aerodynamics=rotor_aerodynamics)
     if isinstance(observer, DisturbanceObserver):
         return observer
     raise InputError(f"observer must be a DisturbanceObserver, ObserverConfig, True or None, got {observer!r}")

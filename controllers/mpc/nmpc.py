@@ -34,7 +34,7 @@ from mrctrl.errors import InputError, SolverError
 from mrctrl.references import Hover
 
 from ..latency import LatencyConfig, LatencyPredictor, make_predictor
-from ..observer import DisturbanceObserver, ObserverConfig, fast_torque_observer, make_observer
+from ..observer import DisturbanceObserver, ObserverConfig, make_observer
 from ..targets import TargetGenerator
 from .backend import BackendSolution, SolveInputs
 from .config import MPCConfig, MPCWeights
@@ -173,10 +173,8 @@ class NMPC:
         if wind_arr.shape != (3,) or not np.all(np.isfinite(wind_arr)):
             raise InputError(f"wind must be 3 finite numbers [m/s], got {wind!r}")
         self.wind = wind_arr
-        self.observer = make_observer(self.airframe, self.period,
-                                      fast_torque_observer(self.airframe, self.period, observer, config.motor_model,
-                                                           config.rotor_aerodynamics),
-                                      rotor_aerodynamics=config.rotor_aerodynamics)
+        self.observer = make_observer(self.airframe, self.period, observer, config.motor_model,
+                                      config.rotor_aerodynamics)
         self.predictor = make_predictor(self.airframe, self.period, latency)
         self._motor: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, z(t), command from t), normalised
         self._z = self.ocp.u_hover_n[:self.ocp.n_motor].copy()  # this step's motor-state estimate
