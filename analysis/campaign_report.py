@@ -5,12 +5,14 @@ re-simulated -- and write ``report.md``, ``summary.json`` and figures.
   :data:`controllers.campaign.COLUMNS`: run key, axis values, status, outcome, every metric, solve times,
   wall time, mrctrl version, the reproducing ``mrctrl track`` command); ``df.attrs["spec"]`` is the spec.
 * :func:`campaign_statistics` (DataFrame) -> DataFrame, one row per group: the varying axes among
-  controller, airframe, plant, delay, trajectory and gust (controller and airframe always). Columns:
+  controller, airframe, plant, delay, failure, trajectory and gust (controller and airframe always). Columns:
   ``runs``; ``with_result`` (runs whose ``status`` is ``ok``); ``errors`` (runs that raised or lost their
   worker); per outcome (completed, degraded, tracking_lost, crashed, diverged, controller_error) its count,
   ``rate_OUTCOME`` (of the runs with a result) and the Wilson 95 % interval ``low_OUTCOME`` /
   ``high_OUTCOME`` (:func:`mrctrl.statistics.wilson_interval`), and the same for ``failed`` (every outcome of
-  severity failed: the vehicle was lost); position RMSE and maximum position error [m]: ``*_median``,
+  severity failed: the vehicle was lost) and ``survived`` (its complement, the survival rate after a rotor
+  failure on the failure axis); ``detected``, ``detection_median`` [s] and ``false_detections`` of a failure
+  detector (``detection = "detect"``); position RMSE and maximum position error [m]: ``*_median``,
   ``*_p90``, ``*_max``; solve times [s]: ``solve_median`` (median over runs of each run's median),
   ``solve_p95`` (median of the runs' p95), ``solve_p99_max`` (the largest p99 of any run), ``solve_max``;
   ``deadline_misses`` (sum), ``deadline_miss_runs`` (runs with at least one), ``deadline_miss_fraction``
@@ -40,7 +42,7 @@ from mrctrl.statistics import ecdf, percentile, wilson_interval
 TABLE_KIND, TABLE_SCHEMA = "mrctrl-campaign-results", 1
 """The kind and (highest) schema of the table this module reads (written by :mod:`controllers.campaign`)."""
 REPORT_KIND, REPORT_SCHEMA = "mrctrl-campaign-report", 1
-GROUP_AXES: tuple[str, ...] = ("controller", "airframe", "plant", "delay", "trajectory", "gust")
+GROUP_AXES: tuple[str, ...] = ("controller", "airframe", "plant", "delay", "failure", "trajectory", "gust")
 """The axes a report groups by (when they vary; controller and airframe always)."""
 OUTCOMES: tuple[str, ...] = ("completed", "degraded", "tracking_lost", "crashed", "diverged", "controller_error")
 FAILED_OUTCOMES: tuple[str, ...] = ("tracking_lost", "crashed", "diverged", "controller_error")
@@ -130,6 +132,14 @@ def _group_stats(g: Any) -> dict[str, Any]:
     mx = _finite(ok["solve_time_max"])
     d["solve_p99_max"] = float(np.max(p99)) if p99.size else float("nan")
     d["solve_max"] = float(np.max(mx)) if mx.size else float("nan")
+    survived = n - d["failed"]
+    d["survived"] = survived
+    d["rate_survived"] = survived / n if n else float("nan")
+    d["low_survived"], d["high_survived"] = wilson_interval(survived, n)
+    times = _finite(ok["detection_time"]) if "detection_time" in ok.columns else np.zeros(0)
+    d["detection_median"] = percentile(times, 50) if times.size else float("nan")
+    d["detected"] = int(times.size)
+    d["false_detections"] = int(ok["false_detections"].fillna(0).sum()) if "false_detections" in ok.columns else 0
     steps = float(ok["control_steps"].sum())
     d["deadline_misses"] = int(ok["deadline_misses"].sum())
     d["deadline_miss_runs"] = int((ok["deadline_misses"] > 0).sum())
@@ -201,6 +211,12 @@ def statistics_table(stats: Any, by: list[str]) -> list[str]:
     for d in records:
         lines.append(f"| {' | '.join(str(d[a]) for a in by)} | {_rate(d, 'completed')} | {_rate(d, 'degraded')} | "
                      f"{_rate(d, 'failed')} | {d['errors']} |")
+    if "failure" in by or any(d.get("detected") or d.get("false_detections") for d in records):
+        lines += ["", f"| {head} | survived (not lost) | detected | median detection [ms] | false alarms |",
+                  "|" + "---|" * (len(by) + 4)]
+        for d in records:
+            lines.append(f"| {' | '.join(str(d[a]) for a in by)} | {_rate(d, 'survived')} | {d['detected']} | "
+                         f"{_ms(d['detection_median'])} | {d['false_detections']} |")
     lines += ["", f"| {head} | solve median [ms] | solve p95 (median run) [ms] | largest p99 / max [ms] | period "
               "[ms] | deadline misses (runs) | fallback fraction |", "|" + "---|" * (len(by) + 6)]
     for d in records:
@@ -304,7 +320,7 @@ def report_markdown(df: Any, stats: Any, by: list[str], worst: Any, figures: dic
     """The text of ``report.md``."""
     spec = df.attrs.get("spec", {})
     name = spec.get("name", "campaign")
-    axes = [a for a in ("airframe", "plant", "delay", "controller", "trajectory", "gust") if a in df.columns]
+    axes = [a for a in ("airframe", "plant", "delay", "failure", "controller", "trajectory", "gust") if a in df.columns]
     values = "; ".join(f"{a}: {', '.join(str(v) for v in df[a].unique())}" for a in axes)
     seeds = sorted(int(s) for s in df["seed"].unique())
     duration = spec.get("duration")

@@ -40,7 +40,10 @@ Which law, and the rule that decides (``mode="auto"``): the core's actuation ver
       body Z axis is ``b3_d = f / |f|`` (its tilt limited to ``max_tilt``) at the reference heading, the
       core's :func:`mrctrl.flatness.thrust_attitude` (ZYX: the yaw of ``R_d`` is the reference yaw; Lee's
       construction projects the heading instead, the two agree to second order in the tilt); the thrust is
-      the projection of ``f`` on the actual body Z axis: ``wrench = [0, 0, f . R e3, tau]``. ``w_d`` and
+      the projection of ``f`` on the actual body Z axis: ``wrench = [0, 0, f . R e3, tau]``. About a tilted
+      trim (:attr:`mrctrl.capability.Capability.flight_trim`: a tilted design after a rotor loss, whose hover
+      force points along a body axis ``n`` off +Z_B) ``n`` takes the place of e3: ``R_d = R_thrust R_trim``
+      turns ``n`` along f, and ``wrench = [(f . R n) n, tau]``. ``w_d`` and
       ``w_d_dot`` are the rate and acceleration of the feed-forward part of ``R_d`` (built from the reference
       alone, without the feedback terms, so no noise is differentiated), by central differences of the
       reference over +-``period``.
@@ -83,7 +86,6 @@ from mrctrl.conventions import (
 )
 from mrctrl.errors import InputError
 from mrctrl.flatness import required_force, thrust_attitude
-from mrctrl.trim import hover_trim, hover_wrench
 from mrctrl.validation import axis_triple
 
 from .common import (
@@ -97,7 +99,7 @@ from .common import (
 from .compiled_loop import all_finite, build_law
 from .latency import LatencyConfig, LatencyPredictor, make_predictor, recorded_step
 from .observer import DisturbanceObserver, ObserverConfig, make_observer
-from .targets import relieved_attitude
+from .targets import TRANSITION_TIME, TrimBlend, relieved_attitude
 
 MODES: tuple[str, ...] = ("auto", "full_pose", "thrust_vectoring")
 
@@ -233,14 +235,24 @@ class GeometricController:
         self.observer = make_observer(airframe, self.period, observer, motor_model)
         self.predictor = make_predictor(airframe, self.period, latency)
 
-        self.hover_command = hover_trim(airframe).omega_squared.copy()
+        self.trim = cap.flight_trim  # level, or the least-tilted hover after a rotor loss (raises when none)
+        self.hover_command = self.trim.omega_squared.copy()
+        self._trims = TrimBlend(self.trim)
+        self._trim_rotation, self._axis = self._trims.rotation, self._trims.axis
         self._inertia = airframe.inertia_matrix
         self._kx, self._kv = np.array(self.gains.position), np.array(self.gains.velocity)
         self._kR, self._kw = np.array(self.gains.attitude), np.array(self.gains.angular_rate)
-        self._w_hover = hover_wrench(airframe)
+        self._w_hover = self.trim.wrench_required.copy()
         self.lateral_limit = self.gains.lateral_force_share * cap.lateral_force
         """L [N]: the full-pose law's lateral force at the reference attitude before it tilts (module docstring)."""
         self._last_command: np.ndarray | None = None
+        self.transition_time = TRANSITION_TIME
+        """How long the trim attitude takes to blend in after a rotor loss [s] (:meth:`start_transition`)."""
+
+    def start_transition(self, t: float, duration: float | None = None) -> None:
+        """Blend the trim attitude in from level from time ``t`` [s] over ``duration`` [s] (default
+        :attr:`transition_time`): a controller taking over after a rotor loss (:mod:`controllers.targets`)."""
+        self._trims.start(t, self.transition_time if duration is None else duration)
 
     def reset(self) -> None:
         """Forget the previous command, the observer state and the predictor's command history."""
@@ -251,9 +263,12 @@ class GeometricController:
             self.predictor.reset()
 
     # ------------------------------------------------------------------------------------------ pieces
-    def _desired_attitudes(self, f: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-        """R_d (M, 3, 3) with body Z along the rows of f (M, 3) at the headings ``yaw`` (M,) [rad]."""
-        return rotation_matrices(thrust_attitude(f, yaw, self.gains.max_tilt))
+    def _desired_attitudes(self, f: np.ndarray, yaw: np.ndarray, trim: np.ndarray | None = None) -> np.ndarray:
+        """R_d (M, 3, 3) with the trim's force axis (body Z when level) along the rows of f (M, 3) at the
+        headings ``yaw`` (M,) [rad]; ``trim``: the trim rotation to use (default the trim's)."""
+        R = rotation_matrices(thrust_attitude(f, yaw, self.gains.max_tilt))
+        trim = self._trim_rotation if trim is None else trim
+        return R if trim is None else R @ trim
 
     # ------------------------------------------------------------------------------------------ step
     def step(self, t: float, state: Any) -> GeometricOutput:
@@ -303,14 +318,15 @@ class GeometricController:
             body_force = R.T @ f
         else:
             yaws = np.unwrap(eul[:, 2])
-            R_d = self._desired_attitudes(f[None, :], yaws[1:2])[0]
+            trim, axis = self._trims.at(float(t))
+            R_d = self._desired_attitudes(f[None, :], yaws[1:2], trim)[0]
             # w_d, w_d_dot: of the feed-forward desired attitude (reference only), by central differences
-            R_ff = self._desired_attitudes(required_force(self.airframe, acc, vel, eul, d_hat[0:3]), yaws)
+            R_ff = self._desired_attitudes(required_force(self.airframe, acc, vel, eul, d_hat[0:3]), yaws, trim)
             w_minus = rotation_log(R_ff[0].T @ R_ff[1]) / h
             w_plus = rotation_log(R_ff[1].T @ R_ff[2]) / h
             w_d = 0.5 * (w_minus + w_plus)
             w_d_dot = (w_plus - w_minus) / h
-            body_force = np.array([0.0, 0.0, float(f @ R[:, 2])])
+            body_force = float(f @ (R @ axis)) * axis
 
         e_R = attitude_error(R, R_d)
         R_rel = R.T @ R_d
@@ -340,9 +356,13 @@ class GeometricController:
         max_tilt = self.gains.max_tilt
         limit = self.lateral_limit
 
+        trim_rotation = None if self._trim_rotation is None else ca.DM(self._trim_rotation)
+        axis = ca.DM(self._axis)
+
         def desired(force_rows: Any, yaw: Any) -> list[Any]:
             eul = thrust_attitude(force_rows, yaw, max_tilt)
-            return [rotation_matrix(eul[i, 0], eul[i, 1], eul[i, 2]) for i in range(eul.shape[0])]
+            rots = [rotation_matrix(eul[i, 0], eul[i, 1], eul[i, 2]) for i in range(eul.shape[0])]
+            return rots if trim_rotation is None else [ca.mtimes(r, trim_rotation) for r in rots]
 
         def wrench_law(t: Any, y: Any, d_hat: Any, r: Any) -> Any:
             q = y[3:7]
@@ -369,7 +389,7 @@ class GeometricController:
                 w_plus = _rotation_log(ca.mtimes(R_ff[1].T, R_ff[2])) / h
                 w_d = 0.5 * (w_minus + w_plus)
                 w_d_dot = (w_plus - w_minus) / h
-                body_force = ca.vertcat(0.0, 0.0, ca.dot(f, R[:, 2]))
+                body_force = ca.dot(f, ca.mtimes(R, axis)) * axis
             e_R = 0.5 * _vee(ca.mtimes(R_d.T, R) - ca.mtimes(R.T, R_d))
             R_rel = ca.mtimes(R.T, R_d)
             e_w = w - ca.mtimes(R_rel, w_d)
@@ -394,7 +414,8 @@ class GeometricController:
             return ca.logic_and(all_finite(y), ca.norm_2(y[3:7]) > 1e-9)
 
         name = "se3_" + ("vectoring" if vectoring else "full_pose")
-        key = (self.airframe, h, self.mode, self.gains, self._inertia.tobytes(), self.lateral_limit)
+        key = (self.airframe, h, self.mode, self.gains, self._inertia.tobytes(), self.lateral_limit,
+               self._axis.tobytes())
         return build_law(self, name, key, wrench_law, 39 if vectoring else 15, reference, valid_state)
 
 

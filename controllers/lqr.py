@@ -2,14 +2,18 @@
 followed by a control allocator that maps the wrench to rotor commands within the rotor limits.
 
 Design
-    ``A, B_u = build_model(af).linearization(x_hover, u_hover, 0, 0)`` (exact Jacobians of the 12-state
-    Euler dynamics at level hover). The inputs enter the dynamics only through the wrench ``E_B u`` (the
-    gyroscopic term vanishes at zero body rate), so the wrench-input matrix is ``B_w = B_u E_B^+`` with the
-    core's pseudo-inverse (:attr:`mrctrl.capability.Capability.pseudo_inverse`). Unless the core's verdict
-    says the airframe is fully actuated, the lateral-force columns of ``B_w`` are zeroed: the LQR then vectors
-    the thrust (tilts to translate) instead of asking for lateral force the rotors cannot give within their
-    limits (a flat multirotor has none at all, the paper's radially tilted one has 0.6 % of its weight).
-    ``K = control.lqr(A, B_w, Q, R)`` with Q, R diagonal (:class:`LQRWeights`).
+    ``A, B_u = build_model(af).linearization(x_trim, u_trim, 0, 0)`` (exact Jacobians of the 12-state Euler
+    dynamics at the core's trim, :attr:`mrctrl.capability.Capability.flight_trim`: level hover, or after a
+    rotor loss that leaves no level hover the least-tilted one the analysis computes). The inputs enter the
+    dynamics only through the wrench ``E_B u`` (the gyroscopic term vanishes at zero body rate), so the
+    wrench-input matrix is ``B_w = B_u E_B^+`` with the core's pseudo-inverse
+    (:attr:`mrctrl.capability.Capability.pseudo_inverse`). Unless the core's verdict says the airframe is fully
+    actuated, the law commands only the thrust along the trim's force axis ``n`` (+Z_B when level) and the
+    three torques, ``w = M v`` with ``M = [[n, 0], [0, I3]]`` (6 x 4): the LQR then vectors the thrust (tilts
+    to translate) instead of asking for lateral force the rotors cannot give within their limits (a flat
+    multirotor has none at all, the paper's radially tilted one has 0.6 % of its weight).
+    ``K = M control.lqr(A, B_w M, Q, M^T R M)`` with Q, R diagonal (:class:`LQRWeights`); when level this is
+    the LQR on ``B_w`` with its lateral-force columns zeroed.
 
 Control law (every ``period``)
     ``w = w_target - K e`` with ``e = x - x_target`` (Euler 12-state, yaw wrapped; position and velocity
@@ -55,7 +59,6 @@ from mrctrl.conventions import (
 from mrctrl.errors import InputError
 from mrctrl.model import build_model
 from mrctrl.references import reference_states
-from mrctrl.trim import hover_trim, hover_wrench
 from mrctrl.validation import axis_triple
 
 from .common import (
@@ -69,7 +72,7 @@ from .common import (
 from .compiled_loop import all_finite, build_law, yaw_wrap
 from .latency import LatencyConfig, LatencyPredictor, make_predictor, recorded_step
 from .observer import DisturbanceObserver, ObserverConfig, make_observer
-from .targets import TargetGenerator
+from .targets import TRANSITION_TIME, TargetGenerator
 
 
 @dataclass(frozen=True)
@@ -163,23 +166,36 @@ class LQRController:
         self.full_pose = cap.full_pose
 
         model = build_model(airframe)
-        trim = hover_trim(airframe)
+        trim = cap.flight_trim  # level, or the least-tilted hover after a rotor loss (raises when none)
+        self.trim = trim
         self.hover_command = trim.omega_squared.copy()
-        A, B_u = (np.array(m) for m in model.linearization(np.zeros(N_EULER_STATES), trim.omega_squared,
-                                                            np.zeros(3), np.zeros(6)))
+        x_trim = np.zeros(N_EULER_STATES)
+        x_trim[3:6] = trim.euler
+        A, B_u = (np.array(m) for m in model.linearization(x_trim, trim.omega_squared, np.zeros(3), np.zeros(6)))
         B_w = B_u @ cap.pseudo_inverse
-        if not self.full_pose:
-            B_w[:, 0:2] = 0.0  # no lateral body force: tilt to translate
-        B_w[np.abs(B_w) < 1e-12 * max(1.0, np.abs(B_w).max())] = 0.0
-        self.A, self.B = A, B_w
-        K, S, _ = control.lqr(A, B_w, self.weights.state_matrix(), self.weights.input_matrix(airframe))
-        self.K = np.asarray(K)
+        # the wrench directions the law commands: all six (full pose), or thrust along the trim's force axis
+        # and the three torques (vectoring: tilt to translate)
+        self.wrench_basis = np.eye(6) if self.full_pose else np.block(
+            [[trim.thrust_axis[:, None], np.zeros((3, 3))], [np.zeros((3, 1)), np.eye(3)]])
+        B_v = B_w @ self.wrench_basis
+        B_v[np.abs(B_v) < 1e-12 * max(1.0, np.abs(B_v).max())] = 0.0
+        R_v = self.wrench_basis.T @ self.weights.input_matrix(airframe) @ self.wrench_basis
+        K_v, S, _ = control.lqr(A, B_v, self.weights.state_matrix(), R_v)
+        self.A, self.B = A, B_w @ self.wrench_basis @ self.wrench_basis.T
+        self.K = self.wrench_basis @ np.asarray(K_v)
         self.cost_to_go = np.asarray(S)
-        self._w_hover = hover_wrench(airframe)
+        self._w_hover = trim.wrench_required.copy()
         limit = float(share) * cap.lateral_force if self.full_pose else math.inf
         self._target = TargetGenerator(airframe, self.period, authority_threshold=authority_threshold,
                                        lateral_limit=limit if limit > 0 else math.inf)
         self._last_command: np.ndarray | None = None
+        self.transition_time = TRANSITION_TIME
+        """How long the trim attitude takes to blend in after a rotor loss [s] (:meth:`start_transition`)."""
+
+    def start_transition(self, t: float, duration: float | None = None) -> None:
+        """Blend the trim attitude in from level from time ``t`` [s] over ``duration`` [s] (default
+        :attr:`transition_time`): a controller taking over after a rotor loss (:mod:`controllers.targets`)."""
+        self._target.start_transition(t, self.transition_time if duration is None else duration)
 
     def reset(self) -> None:
         """Forget the previous command, the observer state and the predictor's command history."""
@@ -210,7 +226,7 @@ class LQRController:
             arr = self.predictor.predict(t, arr, d_hat)
         x = quaternion_state_to_euler_state(arr) if arr.size == N_QUATERNION_STATES else arr.copy()
         refs, acc = reference_states(self.reference, np.array([float(t)]))
-        target, w_target = self._target.wrench_targets(refs, acc, d_hat)
+        target, w_target = self._target.wrench_targets(refs, acc, d_hat, float(t))
         r = target[0]
         x[5] += 2 * math.pi * round((r[5] - x[5]) / (2 * math.pi))
         e = x - r

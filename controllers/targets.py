@@ -16,7 +16,14 @@ the reference acceleration, velocity and the disturbance estimate d = [F (E), ta
 * **thrust vectoring** (under-actuated or effectively under-actuated, e.g. a flat hexarotor or the paper's
   radial tilt): the attitude target turns the body Z axis along f at the reference yaw
   (:func:`mrctrl.flatness.thrust_attitude`, tilt limited to ``max_tilt``), its body rates follow by
-  differencing along the samples, and the wrench target is [0, 0, |f|, -tau].
+  differencing along the samples, and the wrench target is [0, 0, |f|, -tau]. A vehicle whose trim is tilted
+  (:attr:`mrctrl.capability.Capability.flight_trim`: a tilted design after a rotor loss, whose hover force
+  points along a body axis ``n`` off +Z_B) turns ``n`` instead of Z_B along f: the attitude is the
+  thrust-vectoring one composed with the trim attitude, ``R = R_thrust(f, yaw) R_trim``
+  (:func:`mrctrl.conventions.compose_attitude`), and the wrench target [|f| n, -tau]; at rest this is the
+  trim. After :meth:`TargetGenerator.start_transition` (a controller taking over after a rotor loss) the trim
+  attitude is blended in from level over the transition time, ``R_trim^s`` with a smoothstep ``s`` from 0 to 1
+  (:func:`mrctrl.conventions.partial_rotation`; numeric targets only, the compiled forms use the trim itself).
 
 Input targets: the core's pseudo-inverse allocation of the wrench target (:attr:`Capability.pseudo_inverse`),
 clipped to the given input bounds. At rest without disturbance this gives the hover trim and the level
@@ -34,14 +41,50 @@ import numpy as np
 from mrctrl.airframe import Airframe
 from mrctrl.arrays import CASADI, clip, gradient_rows, is_symbolic, namespace
 from mrctrl.capability import capability
-from mrctrl.conventions import body_rates_from_euler_rates, rotate
-from mrctrl.errors import InputError
+from mrctrl.conventions import body_rates_from_euler_rates, compose_attitude, partial_rotation, rotate
+from mrctrl.errors import InputError, NoHoverError
 from mrctrl.flatness import limit_tilt, required_force, thrust_attitude
 
 DEFAULT_MAX_TILT: float = float(np.radians(45.0))
 """Largest tilt of a thrust-vectoring attitude target [rad] unless a controller sets its own."""
 
+TRANSITION_TIME: float = 0.0
+"""How long a controller that takes over after a rotor loss blends its tilted trim attitude in [s]
+(:meth:`TargetGenerator.start_transition`). 0: the trim at once. Measured on the recommended design of
+``mrctrl design --rotors 6 --max-tilt 30`` (realistic plant, losses of motors 2 and 3, 6 seeds, told after
+50 ms): a blend over 0.2 s and 0.5 s raises the median maximum error from 9.3 to 10.2 and 11.5 cm (SE(3)) and
+from 8.1 to 8.5 and 10.2 cm (LQR). The vehicle is already leaving its attitude when the controller takes over,
+and reaching the new equilibrium at once is what holds it; ``controller.transition_time`` sets another value."""
+
 _TINY = 1e-12
+
+
+class TrimBlend:
+    """The trim attitude a controller aims at: ``rotation`` (the tilted trim's, None when level) and ``axis``
+    (the body direction of the hover force), blended in from level after :meth:`start` (module docstring)."""
+
+    def __init__(self, trim: Any) -> None:
+        self.rotation: np.ndarray | None = None if trim is None or trim.level else trim.rotation
+        self.axis = np.array([0.0, 0.0, 1.0]) if self.rotation is None else np.array(trim.thrust_axis, dtype=float)
+        self._transition: tuple[float, float] | None = None
+
+    def start(self, t0: float, duration: float) -> None:
+        """Blend the trim in from level over ``duration`` [s] from time ``t0`` [s]; 0 takes it at once."""
+        if not (math.isfinite(t0) and math.isfinite(duration) and duration >= 0):
+            raise InputError(f"a trim transition needs a finite start time and a duration >= 0 s, got {t0!r}, "
+                             f"{duration!r}")
+        self._transition = (float(t0), float(duration)) if duration > 0 and self.rotation is not None else None
+
+    def at(self, t: float | None) -> tuple[np.ndarray | None, np.ndarray]:
+        """(rotation or None when level, force axis in B) at time ``t`` [s] (None: the trim itself)."""
+        if self._transition is None or t is None or self.rotation is None:
+            return self.rotation, self.axis
+        t0, duration = self._transition
+        x = min(max((float(t) - t0) / duration, 0.0), 1.0)
+        if x >= 1.0:
+            return self.rotation, self.axis
+        R = partial_rotation(self.rotation, x * x * (3.0 - 2.0 * x))
+        return R, np.array(R[2, :], dtype=float)
 
 
 def relieved_attitude(euler: Any, force: Any, lateral_limit: float, max_tilt: float) -> Any:
@@ -92,6 +135,16 @@ class TargetGenerator:
         self._hi = hi / u_scale if u_upper is None else np.asarray(u_upper, dtype=float)
         self._dt = float(dt)
         self._max_tilt = float(max_tilt)
+        try:
+            trim = cap.flight_trim
+        except NoHoverError:  # nothing holds this vehicle still: its controller says so when it is built
+            trim = None
+        self.trim = TrimBlend(trim)
+        self.trim_rotation, self.thrust_axis = self.trim.rotation, self.trim.axis
+
+    def start_transition(self, t0: float, duration: float) -> None:
+        """Blend the trim attitude in from level over ``duration`` [s] from ``t0`` [s] (:meth:`TrimBlend.start`)."""
+        self.trim.start(t0, duration)
 
     def __call__(self, refs: Any, acc: Any, disturbance: Any) -> tuple[Any, Any]:
         """refs (M, 12) Euler reference states, acc (M, 3) reference accelerations (E) [m/s^2], disturbance (6,).
@@ -107,9 +160,11 @@ class TargetGenerator:
             return out, clip(CASADI, ca.mtimes(w, ca.DM(self._alloc.T)), lo, hi)
         return out, np.clip(w @ self._alloc.T, self._lo, self._hi)
 
-    def wrench_targets(self, refs: Any, acc: Any, disturbance: Any) -> tuple[Any, Any]:
-        """Target states (M, 12) and the body wrench (M, 6) [N, N m] that holds them."""
+    def wrench_targets(self, refs: Any, acc: Any, disturbance: Any, t: float | None = None) -> tuple[Any, Any]:
+        """Target states (M, 12) and the body wrench (M, 6) [N, N m] that holds them; ``t`` [s]: the time of the
+        first sample, for a trim transition (:meth:`start_transition`; numeric targets only)."""
         xp = namespace(refs, acc, disturbance)
+        rotation, n = (self.trim_rotation, self.thrust_axis) if xp.symbolic else self.trim.at(t)
         m = refs.shape[0]
         f = required_force(self.airframe, acc, refs[:, 6:9], refs[:, 3:6], disturbance[0:3])
         ones = np.ones(m) if not xp.symbolic else ca.DM.ones(m, 1)
@@ -126,10 +181,12 @@ class TargetGenerator:
                                 *[xp.col(refs, i) for i in range(6, 12)])
             return states, xp.columns(*[xp.col(force_b, i) for i in range(3)], *torque)
         attitude = thrust_attitude(f, xp.col(refs, 5), self._max_tilt)
+        if rotation is not None:
+            attitude = compose_attitude(attitude, rotation)
         rates = gradient_rows(xp, attitude, self._dt) if m > 1 else xp.zeros_like(attitude)
         body_rates = body_rates_from_euler_rates(attitude, rates)
         thrust = limit_tilt(f, self._max_tilt)
         norm = xp.sqrt(xp.col(thrust, 0) ** 2 + xp.col(thrust, 1) ** 2 + xp.col(thrust, 2) ** 2)
         out = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
                          *[xp.col(refs, i) for i in range(6, 9)], *[xp.col(body_rates, i) for i in range(3)])
-        return out, xp.columns(0.0 * ones, 0.0 * ones, norm, *torque)
+        return out, xp.columns(*[float(n[i]) * norm for i in range(3)], *torque)

@@ -152,6 +152,35 @@ def rotate(euler: Any, v: Any, transpose: bool = False) -> Any:
     return xp.columns(*[rows[i][0] * vc[0] + rows[i][1] * vc[1] + rows[i][2] * vc[2] for i in range(3)])
 
 
+def compose_attitude(euler: Any, rotation: Any) -> Any:
+    """ZYX angles (M, 3) [rad] of ``R(euler) @ rotation`` row by row, for stacked ZYX angles ``euler`` (M, 3)
+    and a constant (3, 3) numeric rotation (a body-fixed offset, e.g. a trim attitude); numpy arrays or CasADi
+    matrices (:mod:`mrctrl.arrays`). The yaw stays within pi of the input's (no wrap where the input's yaw is
+    unwrapped). Singular, as every ZYX extraction, at pitch = +-90 deg."""
+    xp = namespace(euler)
+    c = [xp.col(euler, i) for i in range(3)]
+    rows = _rotation_entries(xp.cos(c[0]), xp.sin(c[0]), xp.cos(c[1]), xp.sin(c[1]), xp.cos(c[2]), xp.sin(c[2]))
+    Rh = np.asarray(rotation, dtype=float).reshape(3, 3)
+
+    def entry(i: int, j: int) -> Any:
+        return rows[i][0] * float(Rh[0, j]) + rows[i][1] * float(Rh[1, j]) + rows[i][2] * float(Rh[2, j])
+
+    roll = xp.atan2(entry(2, 1), entry(2, 2))
+    pitch = -xp.asin(xp.fmin(xp.fmax(entry(2, 0), -1.0), 1.0))
+    yaw = xp.atan2(entry(1, 0), entry(0, 0))
+    offset = yaw - c[2]  # keep the yaw on the branch of the input's (an unwrapped reference yaw stays unwrapped)
+    return xp.columns(roll, pitch, c[2] + xp.atan2(xp.sin(offset), xp.cos(offset)))
+
+
+def partial_rotation(rotation: Any, fraction: float) -> np.ndarray:
+    """The rotation ``fraction`` of the way from the identity to ``rotation`` (3, 3) about its own axis:
+    ``exp(fraction log R)`` (scipy's rotation vectors); 0 gives the identity, 1 ``rotation``."""
+    from scipy.spatial.transform import Rotation
+
+    vec = Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_rotvec()
+    return np.asarray(Rotation.from_rotvec(float(fraction) * vec).as_matrix(), dtype=float)
+
+
 def body_rates_from_euler_rates(euler: Any, euler_rate: Any) -> Any:
     """omega^B = T(eta)^-1 eta_dot (the inverse of :func:`euler_rate_matrix`) for ZYX angles [rad] and their
     rates [rad/s], shape (3,) or stacked (M, 3) (the result has the same shape):

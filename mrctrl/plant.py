@@ -409,14 +409,33 @@ def parse_delay(spec: str | float | Delay | None) -> Delay:
     return Delay("fixed", seconds) if seconds > 0 else Delay()
 
 
+FAILURE_MODES: tuple[str, ...] = ("off", "coast", "stuck", "efficiency")
+"""How a rotor fails (:class:`RotorFailureEvent`)."""
+
+
 @dataclass(frozen=True)
 class RotorFailureEvent:
-    """Motor ``motor`` (1-based, the airframe's numbering) stops at ``time`` [s]; the controller is told
-    ``detection_delay`` [s] later (None: never)."""
+    """Motor ``motor`` (1-based, the airframe's numbering) fails at ``time`` [s]; the controller is told
+    ``detection_delay`` [s] later (None: never).
+
+    ``mode``, what the plant does from ``time`` on:
+        * ``"off"``: the propeller comes off: no thrust, no drag torque, the rotor speed 0 at once (its angular
+          momentum leaves with it);
+        * ``"coast"``: the motor loses power: the command is 0 and, with motor dynamics, the rotor spins down
+          through the plant's lag (``time_constant_down``), the reaction torque of its deceleration, i.e. its
+          angular momentum, passing to the body; without motor dynamics (the ideal plant has no rotor states) the
+          squared speed decays as ``exp(-2 t / time_constant_down)`` of the airframe's motor (InputError when it
+          gives none), with no reaction torque;
+        * ``"stuck"``: the motor holds the command it had just before the failure;
+        * ``"efficiency"``: the motor gives only ``efficiency`` (in (0, 1)) of the commanded omega^2, i.e. of the
+          thrust and drag torque (its speed is ``sqrt(efficiency)`` of the command).
+    """
 
     motor: int
     time: float
     detection_delay: float | None = 0.0
+    mode: str = "off"
+    efficiency: float = 0.5
 
     def __post_init__(self) -> None:
         if isinstance(self.motor, bool) or not isinstance(self.motor, (int, np.integer)) or self.motor < 1:
@@ -425,6 +444,13 @@ class RotorFailureEvent:
         object.__setattr__(self, "time", _number("RotorFailureEvent", "time [s]", self.time))
         object.__setattr__(self, "detection_delay", _number("RotorFailureEvent", "detection_delay [s]",
                                                             self.detection_delay, allow_none=True))
+        if self.mode not in FAILURE_MODES:
+            raise InputError(f"RotorFailureEvent.mode must be one of {FAILURE_MODES}, got {self.mode!r}")
+        k = self.efficiency
+        if isinstance(k, bool) or not isinstance(k, (int, float)) or not (0.0 < float(k) < 1.0):
+            raise InputError(f"RotorFailureEvent.efficiency must be in (0, 1) (the share of omega^2 the motor still "
+                             f"gives), got {k!r}")
+        object.__setattr__(self, "efficiency", float(k))
 
     @property
     def index(self) -> int:
@@ -432,24 +458,46 @@ class RotorFailureEvent:
         return self.motor - 1
 
     def describe(self) -> str:
-        """The ``--fail-rotor`` spelling ``N@T``."""
-        return f"{self.motor}@{self.time:g}"
+        """The ``--fail-rotor`` spelling ``N@T[:MODE]``."""
+        mode = "" if self.mode == "off" else (f":efficiency={self.efficiency:g}" if self.mode == "efficiency"
+                                              else f":{self.mode}")
+        return f"{self.motor}@{self.time:g}{mode}"
 
 
-_FAIL = re.compile(r"^\s*(\d+)\s*@\s*([^@]+?)\s*$")
+_FAIL = re.compile(r"^\s*(\d+)\s*@\s*([^@:]+?)\s*(?::\s*([a-z]+)\s*(?:=\s*([^=]+?))?\s*)?$", re.IGNORECASE)
 
 
 def parse_fail_rotor(spec: str, n_rotors: int | None = None, detection_delay: float | None = 0.0
                      ) -> RotorFailureEvent:
-    """``"3@4.0"`` (1-based motor number @ time [s]) -> :class:`RotorFailureEvent`; InputError naming the text."""
+    """``"3@4.0"`` (1-based motor number @ time [s]), optionally ``:coast``, ``:stuck``, ``:off`` or
+    ``:efficiency=K`` (the mode, :class:`RotorFailureEvent`) -> :class:`RotorFailureEvent`; InputError naming
+    the text."""
     m = _FAIL.match(str(spec))
     if not m:
-        raise InputError(f"--fail-rotor must be MOTOR@TIME (1-based motor number, seconds), got {spec!r}")
+        raise InputError(f"--fail-rotor must be MOTOR@TIME[:MODE] (1-based motor number, seconds; MODE one of off, "
+                         f"coast, stuck, efficiency=K), got {spec!r}")
     try:
         time_s = float(m.group(2))
     except ValueError as exc:
         raise InputError(f"--fail-rotor {spec!r}: the time must be a number of seconds") from exc
-    event = RotorFailureEvent(int(m.group(1)), time_s, detection_delay)
+    mode = (m.group(3) or "off").lower()
+    if mode not in FAILURE_MODES:
+        raise InputError(f"--fail-rotor {spec!r}: the mode must be one of {', '.join(FAILURE_MODES)}, got {mode!r}")
+    extra: dict[str, Any] = {}
+    if mode == "efficiency":
+        if m.group(4) is None:
+            raise InputError(f"--fail-rotor {spec!r}: give the share the motor still gives, e.g. "
+                             f"{m.group(1)}@{m.group(2)}:efficiency=0.6")
+        try:
+            extra["efficiency"] = float(m.group(4))
+        except ValueError as exc:
+            raise InputError(f"--fail-rotor {spec!r}: efficiency must be a number in (0, 1)") from exc
+    elif m.group(4) is not None:
+        raise InputError(f"--fail-rotor {spec!r}: mode {mode!r} takes no value")
+    try:
+        event = RotorFailureEvent(int(m.group(1)), time_s, detection_delay, mode, **extra)
+    except InputError as exc:
+        raise InputError(f"--fail-rotor {spec!r}: {exc}") from exc
     if n_rotors is not None and event.motor > n_rotors:
         raise InputError(f"--fail-rotor {spec!r}: motor {event.motor} does not exist; this airframe has motors "
                          f"1..{n_rotors}")

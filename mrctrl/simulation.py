@@ -15,8 +15,9 @@ Inputs are either an :class:`RpmSchedule` (open loop, e.g. the paper's Table 2) 
 motors is the command clipped to the rotor limits, after the :class:`~mrctrl.plant.Delay` (``none``: at the
 control instant; ``fixed``; ``measured``: after the controller's solve time, its CPU time in the simulating
 thread, a late solve holding the previous command), with failed rotors
-(:class:`~mrctrl.plant.RotorFailureEvent`, from their failure time on) at zero. The controller sees the plant's
-:class:`~mrctrl.plant.SensorModel` measurement.
+(:class:`~mrctrl.plant.RotorFailureEvent`, from their failure time on) as their mode says: at zero (a propeller
+off, its speed zeroed at once; a motor that coasts down), held (stuck) or scaled (lost efficiency). The
+controller sees the plant's :class:`~mrctrl.plant.SensorModel` measurement.
 
 A controller runs one Python ``step`` call per control period, or -- when it offers its step as a CasADi
 Function (:class:`~mrctrl.protocols.CompiledController`, e.g. the LQR and the SE(3) controller of
@@ -821,8 +822,13 @@ def simulate(
     inputs = np.zeros((steps + 1, n))
     log: list[dict[str, Any]] = []
     status, message = ExitStatus.COMPLETED, f"completed {duration:g} s"
-    fail_at = sorted({(int(math.ceil(ev.time / dt - 1e-9)), ev.index) for ev in events})
-    boundaries = sorted({k for k, _ in fail_at if 0 < k < steps})
+    first: dict[int, RotorFailureEvent] = {}
+    for ev in sorted(events, key=lambda e: e.time):
+        first.setdefault(ev.index, ev)  # a rotor fails once: its first event counts
+    fail_events = sorted(((int(math.ceil(ev.time / dt - 1e-9)), ev) for ev in first.values()),
+                         key=lambda e: (e[0], e[1].index))
+    fail_at = [(k_f, ev.index) for k_f, ev in fail_events if ev.mode == "off"]  # speeds zeroed at once
+    boundaries = sorted({k for k, _ in fail_events if 0 < k < steps})
     wall0 = time.perf_counter()
     law, loop_note = (None, "") if controller is None else _compiled_law(controller, loop, method, plant_model,
                                                                           delay_model, events)
@@ -836,12 +842,31 @@ def simulate(
         raise InputError(f"loop='compiled' is not possible here: {loop_note}")
     bar = progress_bar(steps, f"simulate {airframe.name}", enabled=progress) if progress else None
 
-    def failed_mask(k_from: int, k_to: int) -> np.ndarray:
-        """(k_to - k_from, n) True where a rotor has failed."""
-        mask = np.zeros((k_to - k_from, n), dtype=bool)
-        for k_f, i in fail_at:
-            mask[max(k_f - k_from, 0):, i] = True
-        return mask
+    coast_tau = airframe.motor.time_constant_down if airframe.motor is not None else math.nan
+    if not motors and any(ev.mode == "coast" for ev in first.values()) and not coast_tau > 0:
+        raise InputError(f"a 'coast' failure without the plant's motor dynamics spins the rotor down with the "
+                         f"airframe's time_constant_down, and airframe {airframe.name!r} gives no motor dynamics "
+                         "(Airframe.motor)")
+    held: dict[int, float] = {}  # omega^2 a stuck or coasting rotor had just before its failure
+
+    def apply_failures(u_blk: np.ndarray, k_from: int) -> None:
+        """The commands of plant steps k_from.. as the failed rotors give them (RotorFailureEvent.mode)."""
+        for k_f, ev in fail_events:
+            a, i = max(k_f - k_from, 0), ev.index
+            if a >= u_blk.shape[0]:
+                continue
+            if ev.mode == "off" or (ev.mode == "coast" and motors):
+                u_blk[a:, i] = 0.0
+            elif ev.mode == "efficiency":
+                u_blk[a:, i] *= ev.efficiency
+            else:  # stuck, or coast without rotor states
+                if i not in held:
+                    held[i] = float(u_blk[a - 1, i] if a > 0 else inputs[k_f - 1, i] if k_f > 0 else u_blk[0, i])
+                if ev.mode == "stuck":
+                    u_blk[a:, i] = held[i]
+                else:
+                    since = (np.arange(k_from + a, k_from + u_blk.shape[0]) - k_f) * dt
+                    u_blk[a:, i] = held[i] * np.exp(-2.0 * since / coast_tau)
 
     def integrate(k0: int, u_blk: np.ndarray, chunk: int) -> tuple[int, ExitStatus | None, float]:
         """Integrate from states[k0] over len(u_blk) steps, splitting at failure instants (a rotor with
@@ -866,7 +891,7 @@ def simulate(
     last = steps
     if rpm_schedule is not None:
         inputs[:] = np.clip(rpm_schedule.omega_squared(t), lo, hi)
-        inputs[failed_mask(0, steps + 1)] = 0.0
+        apply_failures(inputs, 0)
         states[0, :N_QUATERNION_STATES] = x
         if motors:
             states[0, N_QUATERNION_STATES:] = np.sqrt(inputs[0]) if speeds0 is None else speeds0
@@ -947,7 +972,7 @@ def simulate(
                 else:
                     keep.append((a, cmd))
             pending = keep
-            u_blk[failed_mask(k0, k0 + k)] = 0.0
+            apply_failures(u_blk, k0)
             inputs[k0:k0 + k] = u_blk
             end, why, t_bad = integrate(k0, u_blk, chunk if method == "rk4" else k)
             if why is not None:

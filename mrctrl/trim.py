@@ -41,6 +41,17 @@ class HoverTrim:
     def residual_norm(self) -> float:
         return float(np.linalg.norm(self.residual))
 
+    @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) B->E rotation of the trim attitude (identity when level)."""
+        return rotation_matrix(*self.euler)
+
+    @property
+    def thrust_axis(self) -> np.ndarray:
+        """(3,) unit vector in B along the hover force, the direction the rotors push at this trim
+        (``R^T e_z``; ``[0, 0, 1]`` when level)."""
+        return np.array(self.rotation[2, :], dtype=float)
+
 
 def hover_wrench(airframe: Airframe, euler: np.ndarray | None = None) -> np.ndarray:
     """Body wrench [N, N m] that balances gravity at the given attitude (default level)."""

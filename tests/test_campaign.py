@@ -50,6 +50,8 @@ SAME = [f for f in TrackingMetrics.__dataclass_fields__ if f not in TIMING]
 
 
 def _close(a, b):
+    if a is None or b is None:  # a null metric (no detector) is a null cell of the table (NaN in pandas)
+        return all(v is None or (isinstance(v, float) and math.isnan(v)) for v in (a, b))
     if isinstance(a, float) or isinstance(b, float):
         return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-15)
     return a == b

@@ -9,6 +9,7 @@ import textwrap
 import pytest
 
 from controllers.campaign import CampaignSpec, load_spec, run_campaign, spec_differences
+from controllers.campaign.spec import sha256
 from mrctrl import airframes
 from mrctrl.airframe_io import save_airframe
 from mrctrl.cli import build_parser, main
@@ -182,10 +183,69 @@ def test_a_folder_of_other_files_is_refused(tmp_path):
 def test_from_dict_and_defaults(tmp_path):
     spec = CampaignSpec.from_dict({"seeds": 1}, base_dir=tmp_path)
     (run,) = spec.runs()
-    assert run.axes == {"airframe": "default", "plant": "ideal", "delay": "none", "controller": "mpc:fast",
-                        "trajectory": "figure8", "gust": "none", "seed": 0}
+    assert run.axes == {"airframe": "default", "plant": "ideal", "delay": "none", "failure": "none",
+                        "controller": "mpc:fast", "trajectory": "figure8", "gust": "none", "seed": 0}
     assert run.scenario.duration is None and "--duration" not in run.command
+    # a campaign without failures keeps the run keys it had before the failure axis (resumes over the change)
+    before = {k: v for k, v in run.axes.items() if k != "failure"}
+    assert run.key == "run-" + sha256({**before, "duration": None, "observer": True, "lost_threshold": 1.0,
+                                       "latency_compensation": True})[:16]
     with pytest.raises(InputError, match="give at most one of client, workers and scheduler"):
         run_campaign(spec, tmp_path / "o", workers=1, scheduler="tcp://127.0.0.1:1")
     with pytest.raises(InputError, match="workers must be an integer >= 0"):
         run_campaign(spec, tmp_path / "o", workers=-1)
+
+
+# ---------------------------------------------------------------------------------------------- the failure axis
+FAILURES = """\
+duration = 0.4
+seeds = 1
+trajectories = ["hover"]
+controllers = ["se3"]
+failures = ["none", "1@0.2", "3@0.2:coast", "2@0.1+4@0.3:efficiency=0.5"]
+detection_delay = 0.05
+[[exclude]]
+failure = "3@0.2:coast"
+"""
+
+
+def test_the_failures_axis_builds_the_scenarios_and_their_track_commands(tmp_path):
+    spec = load_spec(_write(tmp_path, FAILURES))
+    runs = {r.axes["failure"]: r for r in spec.runs()}
+    assert list(runs) == ["none", "1@0.2", "2@0.1+4@0.3:efficiency=0.5"]  # the excluded one is gone
+    assert runs["none"].scenario.failures == () and "--fail-rotor" not in runs["none"].command
+    two = runs["2@0.1+4@0.3:efficiency=0.5"].scenario.failures
+    assert [(ev.motor, ev.time, ev.detection_delay, ev.mode) for ev in two] == [(2, 0.1, 0.05, "off"),
+                                                                              (4, 0.3, 0.05, "efficiency")]
+    for run in runs.values():  # each command rebuilds the same scenario
+        args = build_parser().parse_args(shlex.split(run.command)[1:])
+        assert scenario_from_args(args) == run.scenario, run.command
+    assert len({r.key for r in runs.values()}) == 3
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("seeds = 1\nfailures = [\"9@1\"]\n", r"motor 9 does not exist"),
+    ("seeds = 1\nfailures = [\"1@1:melt\"]\n", r"failures\[0\]: --fail-rotor '1@1:melt': the mode must be"),
+    ("seeds = 1\nfailures = [\"1@1+1@2\"]\n", r"failures\[0\]: '1@1\+1@2' fails motor\(s\) \[1\] twice"),
+    ("seeds = 1\nfailures = [\"1@1\", \"1@1:off\"]\n", r"failures\[1\]: '1@1' is listed twice"),
+    ("seeds = 1\ndetection = \"guess\"\n", r"detection: must be 'oracle' or 'detect'"),
+    ("seeds = 1\ndetection_delay = -1\n", r"detection_delay: must be a number of seconds >= 0"),
+])
+def test_failure_axis_errors_name_the_entry(tmp_path, text, match):
+    with pytest.raises(InputError, match=match):
+        load_spec(_write(tmp_path, text))
+
+
+def test_the_failures_axis_resumes_like_every_other_axis(tmp_path):
+    text = FAILURES.split("[[exclude]]")[0].replace(
+        'failures = ["none", "1@0.2", "3@0.2:coast", "2@0.1+4@0.3:efficiency=0.5"]',
+        'failures = ["none", "1@0.2"]\ndetection = "detect"')
+    path = _write(tmp_path, text)
+    out = tmp_path / "out"
+    first = run_campaign(path, out, workers=0, progress=False)
+    assert (first.executed, first.total) == (2, 2) and first.ok
+    again = run_campaign(path, out, workers=0, progress=False)
+    assert (again.skipped, again.executed) == (2, 0)
+    path.write_text(path.read_text().replace('["none", "1@0.2"]', '["none", "1@0.2", "2@0.2"]'))
+    grown = run_campaign(path, out, workers=0, progress=False, force=True)
+    assert (grown.total, grown.skipped, grown.executed) == (3, 2, 1)  # only the new failure value runs

@@ -464,6 +464,16 @@ def test_cli_end_to_end(tmp_path, capsys):
     report = (out / "report.md").read_text()
     assert SCHEMA in report and "upper rotor limit removed" in report and "thrust-to-weight 3" in report
     assert "How the answer changes with the rotor limits" in report
+    # the recommended design was flown through every loss the analysis certifies (issue 20)
+    (chosen,) = [r for r in rows if r["chosen"] == "1"]
+    flown = manifest["flights"][0]
+    assert flown["design"] == chosen["label"] and flown["claimed"] == [int(m) for m in
+                                                                         chosen["survived_motors"].split(";")]
+    assert chosen["flight_verified_losses"] == f"{len(flown['verified'])}/{len(flown['claimed'])}"
+    assert all(r["flight_verified_losses"] == "" for r in rows if r["chosen"] == "0")  # not flown
+    assert "## Flight verification" in report and flown["summary"] in report
+    assert all(f["runs"] == 6 for f in flown["losses"] if f["status"] in ("level", "tilted"))  # 2 plants x 3
+    assert all(f["runs"] == 0 and not f["verified"] for f in flown["losses"] if f["status"] not in ("level", "tilted"))
     # every design file loads, and the core gives the numbers of the CSV (the independent checks too)
     for row in rows:
         af = load_airframe(out / row["file"])
@@ -482,8 +492,9 @@ def test_cli_end_to_end(tmp_path, capsys):
     (out / "manifest.json").write_text(json.dumps(manifest))
     stale.write_text("# old")
     assert main(["design", "--spins", "PPNNPN", "--cant-signs", "+-+-+-", "--cant", "10", "--refine", "none",
-                 "--no-sensitivity", "--no-figure", "--quiet", "--out", str(out)]) == 0
+                 "--no-sensitivity", "--no-figure", "--fly", "none", "--quiet", "--out", str(out)]) == 0
     assert not stale.exists()
+    assert "were not flown here" in (out / "report.md").read_text()
 
 
 def test_cli_errors_exit_2_naming_the_value(tmp_path, capsys):
@@ -499,6 +510,8 @@ def test_cli_errors_exit_2_naming_the_value(tmp_path, capsys):
     assert "PPX" in capsys.readouterr().err
     assert main(["design", "--objective", "beauty", "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "beauty" in capsys.readouterr().err
+    assert main(["design", "--fly-seeds", "0", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "--fly-seeds must be an integer >= 1, got 0" in capsys.readouterr().err
     assert main(["design", "--cant", "40", "--max-tilt", "30", "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "empty" in capsys.readouterr().err
     with pytest.raises(InputError, match="not a folder"):

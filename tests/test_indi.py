@@ -115,7 +115,7 @@ def test_scenarios_build_indi_and_failover_forwards_the_telemetry():
     assert isinstance(c, INDIController) and not c.outer.observer.config.estimate_torque
     a = INDIController(LQRController(HEXA, Hover(), observer=False))
     b = INDIController(LQRController(HEXA.with_failed_rotors([0]), Hover(), observer=False))
-    fo = FailoverController(a, [(1.0, b)])
+    fo = FailoverController(a, {(0,): b}, told=[(1.0, 0)])
     tel = Telemetry(0.0, np.full(6, 300.0), np.array([0.0, 0.0, 9.8]))
     fo.observe_telemetry(0.0, tel)
     assert a._telemetry is tel and b._telemetry is tel

@@ -81,7 +81,8 @@ def test_failover_controller_reports_the_controllers_notes():
     ref = Hover()
     healthy = NMPC(airframes.default(), reference=ref, solver="rti-dense", observer=None)
     damaged = NMPC(airframes.default().with_failed_rotors([0, 1]), reference=ref, solver="rti-dense", observer=None)
-    fo = FailoverController(healthy, [(1.0, damaged)], notes=("a failure that was not acted on",))
+    fo = FailoverController(healthy, {(0, 1): damaged}, told=[(1.0, 0), (1.0, 1)],
+                            notes=("a failure that was not acted on",))
     assert fo.notes == ("a failure that was not acted on", damaged.ocp.terminal_note)
 
 

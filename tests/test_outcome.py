@@ -107,21 +107,21 @@ def test_a_two_motor_failure_mid_flight_is_reported_as_it_ended(tmp_path, capsys
     assert doc["outcome"] == "completed" and code == 0  # what this run does today (see the docstring)
     assert m["max_position_error"] < 0.01 and m["fallback_fraction"] == 0.0
     assert "not stabilisable" in doc["outcome_reason"]
-    assert doc["scenario"]["failures"] == [{"motor": 1, "time": 4.0, "detection_delay": 0.0},
-                                           {"motor": 2, "time": 4.0, "detection_delay": 0.0}]
+    assert doc["scenario"]["failures"] == [{"motor": 1, "time": 4.0, "detection_delay": 0.0, "mode": "off"},
+                                           {"motor": 2, "time": 4.0, "detection_delay": 0.0, "mode": "off"}]
 
 
 def test_the_controller_is_told_of_a_failure_after_its_detection_delay():
     s = TrackingScenario(trajectory="hover", controller="lqr", duration=1.0,
                          failures=(RotorFailureEvent(3, 0.4, detection_delay=0.2),))
     ctrl = s.build_controller(s.reference())
-    assert [t for t, _ in ctrl.stages[1:]] == [pytest.approx(0.6)]
+    assert ctrl.told == ((pytest.approx(0.6), 2),) and list(ctrl.schedule) == [(2,)]
     ctrl.step(0.59, s.reference().initial_state())
-    assert ctrl.active is ctrl.stages[0][1]
+    assert ctrl.active is ctrl.healthy
     ctrl.step(0.6, s.reference().initial_state())
-    assert ctrl.active.airframe.failed_rotors == (2,)
+    assert ctrl.active.airframe.failed_rotors == (2,) and ctrl.switches == [(0.6, (2,))]
     never = TrackingScenario(trajectory="hover", failures=(RotorFailureEvent(3, 0.4, detection_delay=None),))
-    assert not hasattr(never.build_controller(never.reference()), "stages")  # never told: no failover
+    assert not hasattr(never.build_controller(never.reference()), "schedule")  # never told: no failover
 
 
 def test_a_realistic_run_records_its_plant_and_delay(tmp_path):

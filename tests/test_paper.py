@@ -17,9 +17,9 @@ def test_paper_job_end_to_end(paper_dir):
     out = paper_dir
     index = (out / "index.md").read_text()
     headings = re.findall(r"^## (\d+)\. (.*)$", index, flags=re.M)
-    assert [int(n) for n, _ in headings] == [1, 2, 3, 4, 5, 6]
+    assert [int(n) for n, _ in headings] == [1, 2, 3, 4, 5, 6, 7]
     titles = " ".join(t for _, t in headings).lower()
-    for word in ("model", "controllability", "design", "allocation", "mpc", "px4"):
+    for word in ("model", "controllability", "design", "allocation", "mpc", "rotor loss", "px4"):
         assert word in titles
     links = re.findall(r"\]\(([^)#]+)\)", index)
     assert len([link for link in links if link.endswith(".png")]) >= 10
@@ -28,3 +28,5 @@ def test_paper_job_end_to_end(paper_dir):
     assert "3480" in index and "Table 2" in index
     # issue 19's campaigns, shown from the stored summary and said to be one (controllers.mpc.evidence)
     assert "Real-vehicle control: 20-seed campaigns" in index and "A stored measurement" in index
+    # issue 20: the flat Hexa X certifies no loss, so the stored recommended design is flown through its five
+    assert "certifies none of the single rotor losses" in index and "5/5 certified losses flight-verified" in index

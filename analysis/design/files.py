@@ -58,7 +58,8 @@ CSV_COLUMNS: tuple[str, ...] = (
     "max_tilt_deg", "lateral_authority", "lateral_force_N", "losses_survived", "survived_motors",
     "failure_torque_margin_Nm", "failure_margins_Nm", "robust_losses", "hover_power", "hover_effort", "hover_rpm",
     "condition_number",
-    "zero_moment_volume_N3", "thrust_to_weight", "orbit_size", "status", "equivalent_to",
+    "zero_moment_volume_N3", "thrust_to_weight", "orbit_size", "status", "equivalent_to", "flight_verified_losses",
+    "flight_verified_motors",
 )
 """Columns of ``pareto.csv`` / ``classes.csv`` (lists joined by ``;``; angles [deg], rotor numbers 1-based)."""
 
@@ -130,9 +131,12 @@ def slug(e: DesignEvaluation) -> str:
     return re.sub(r"[^A-Za-z0-9+.-]", "_", "-".join(parts))
 
 
-def _row(i: int | str, e: DesignEvaluation, file: str, chosen: bool, equivalent_to: str = "") -> dict[str, str]:
+def _row(i: int | str, e: DesignEvaluation, file: str, chosen: bool, equivalent_to: str = "",
+         flight: dict[str, Any] | None = None) -> dict[str, str]:
     d = e.design
     return {"equivalent_to": equivalent_to,
+        "flight_verified_losses": "" if flight is None else f"{len(flight['verified'])}/{len(flight['claimed'])}",
+        "flight_verified_motors": "" if flight is None else ";".join(str(m) for m in flight["verified"]),
         "id": str(i), "label": d.label, "method": e.method, "file": file, "chosen": "1" if chosen else "0",
         "verdict": e.verdict, "spin_order": d.spin_string, "cant_signs": d.cant_sign_string,
         "cant_deg": ";".join(f"{c:.6g}" for c in d.cant_deg),
@@ -231,7 +235,7 @@ def write_study(study: DesignStudy, out_dir: str | os.PathLike[str], *, figure: 
         files[rel] = path
         design_paths.append(path)
     reps = _representatives(study, names)
-    rows = [_row(i + 1, e, rel, e is study.chosen, "" if reps[i] == i else str(reps[i] + 1))
+    rows = [_row(i + 1, e, rel, e is study.chosen, "" if reps[i] == i else str(reps[i] + 1), study.flight_of(e))
             for i, (e, rel) in enumerate(names)]
     files["pareto.csv"] = write_atomic(out / "pareto.csv", csv_text(rows, "pareto.csv"))
     class_rows = [_row(i + 1, e, "", False) for i, e in enumerate(study.search.evaluations)]
@@ -255,12 +259,37 @@ def write_study(study: DesignStudy, out_dir: str | os.PathLike[str], *, figure: 
                    "feasible": len(study.search.feasible), "pareto": len(study.pareto),
                    "refined": len(study.refined), "capabilities": study.search.n_capabilities,
                    "failure_studies": study.search.n_failure_studies},
-        "elapsed_s": study.elapsed_s,
+        "elapsed_s": study.elapsed_s, "flights": [{"design": k, **v} for k, v in study.flights],
         "files": {rel: hashlib.sha256(p.read_bytes()).hexdigest() for rel, p in sorted(files.items())},
     }
     mpath = write_atomic(out / MANIFEST_NAME, json.dumps(json_safe(manifest), indent=2, allow_nan=False) + "\n")
     return StudyFiles(files["pareto.csv"], files["classes.csv"], files["report.md"], mpath, fig_path,
                       tuple(design_paths))
+
+
+def flight_section(study: DesignStudy, h: str = "#") -> list[str]:
+    """The report's 'Flight verification' section (markdown lines): per flown design, every loss with the
+    analysis' status, the runs, the worst max error and what did not fly."""
+    first = study.flights[0][1].get("settings", {})
+    lines = [f"{h}# Flight verification", "",
+             f"Each loss the analysis certifies (a static hover strictly inside the rotor limits) is flown: "
+             f"{first.get('trajectory', 'hover')} {first.get('duration_s', '?')} s, the rotor stops at "
+             f"{first.get('failure_time_s', '?')} s and the controller is told "
+             f"{1000 * first.get('detection_delay_s', 0):.0f} ms later, {first.get('gust', '')} turbulence, "
+             f"plants {', '.join(first.get('plants', []))}, controllers {', '.join(first.get('controllers', []))}, "
+             f"seeds {first.get('seeds', [])}. A loss is flight-verified when every run completes within "
+             + ", ".join(f"{100 * v:.0f} cm ({k})" for k, v in first.get("limits_m", {}).items())
+             + " of maximum position error. A loss the analysis calls marginal or none is never flown and never "
+             "verified.", ""]
+    for label, fc in study.flights:
+        lines += [f"**{label}**: {fc['summary']}.", "", "| motor lost | analysis | runs | completed | worst max "
+                  "error [cm] | flight-verified | what did not fly |", "|---|---|---|---|---|---|---|"]
+        for f in fc["losses"]:
+            err = "" if f["worst_max_error_m"] is None else f"{100 * f['worst_max_error_m']:.1f}"
+            lines.append(f"| {f['motor']} | {f['status']} | {f['runs']} | {f['completed']} | {err} | "
+                         f"{'yes' if f['verified'] else 'no'} | {'; '.join(f['problems'])} |")
+        lines.append("")
+    return lines
 
 
 def _previous_files(out: Path) -> list[str]:
@@ -436,6 +465,16 @@ def render_report(study: DesignStudy, names: Sequence[tuple[DesignEvaluation, st
                   f"with a torque margin of at least {100 * s.constraints.margin_threshold:g} % of m g L "
                   f"({c.robust_losses} here; least margin {c.failure_torque_margin:.3g} N m); ties go to the most "
                   "losses survived at all, the most lateral authority, then the least hover power.", ""]
+        flight = study.flight_of(c)
+        if flight is None:
+            lines += ["Its losses were not flown here (`mrctrl design` flies them unless `--fly none`): the loss "
+                      "count is the analysis' (static hover strictly inside the limits), not a flight.", ""]
+        else:
+            missing = [m for m in flight["claimed"] if m not in flight["verified"]]
+            lines += [f"Flight check: {flight['summary']}." + (
+                f" **It is recommended by the analysis, but the loss of motor(s) {missing} did not fly**; see "
+                "'Flight verification' below before relying on it." if missing else
+                " Every loss the analysis certifies flew (see 'Flight verification')."), ""]
         best_any = s.best_losses()
         fa = [e for e in list(s.feasible) + list(study.refined) if e.full_pose]
         n = s.space.n_rotors
@@ -453,6 +492,8 @@ def render_report(study: DesignStudy, names: Sequence[tuple[DesignEvaluation, st
         for name, e in study.references:
             lines.append(f"| {name} | {e.verdict} | {_objective_cells(e)} |")
         lines.append("")
+    if study.flights:
+        lines += flight_section(study, h)
     lines += [f"{h}# Pareto front", "",
               f"Objectives: {', '.join(OBJECTIVES[o].label for o in study.objectives)}. A design is on the front "
               "when no other feasible design is at least as good in every objective and better in one.", "",

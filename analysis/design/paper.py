@@ -60,6 +60,7 @@ def paper_section(out_dir: Path, progress: bool = True, airframe: Airframe | Non
             intro += (f"; {'the paper' + chr(39) + 's' if pa.is_default else 'its'} radial 20° design survives "
                       f"{ref_radial.losses_survived} of {n} with {100 * ref_radial.lateral_authority:.2g} % "
                       f"({ref_radial.verdict})")
-        intro += "."
+        intro += (". The section 'Flying through a rotor loss' flies the recommended design of the 30° search "
+                  "through every loss it certifies.")
     body = intro + "\n\n" + render_report(study, names, figure="pareto.png", heading_level=2, with_title=False)
     return Section("Design search: the best fault-tolerant, fully actuated layout", body)

@@ -35,6 +35,7 @@ from mrctrl.airframe import Airframe, Rotor, airframe_from_layout
 from mrctrl.conventions import GRAVITY, rad_s_to_rpm
 from mrctrl.errors import AirframeError, InputError
 from mrctrl.geometry import Layout, rotor_axis_from_angles, rotor_position
+from mrctrl.propulsion import MotorDynamics, RotorAerodynamics
 
 KEY_DECIMALS: int = 9
 """Angles [deg] are compared after rounding to this many decimals (design keys, symmetry matching)."""
@@ -88,7 +89,8 @@ class Vehicle:
     Attributes
         mass [kg], inertia (3x3) [kg m^2], thrust_coefficient b [N s^2], drag_coefficient d [N m s^2],
         rotor_inertia J_r [kg m^2], omega_min, omega_max [rad/s], body_drag [N s/m], arm_length [m],
-        name: where they came from.
+        name: where they came from; motor, rotor_aerodynamics, rotor_radius [m]: the airframe's own (None when
+        it gives none), carried into every design so that the realistic plant flies the design files.
     """
 
     mass: float
@@ -101,6 +103,9 @@ class Vehicle:
     body_drag: tuple[float, float, float]
     arm_length: float
     name: str = "vehicle"
+    motor: MotorDynamics | None = None
+    rotor_aerodynamics: RotorAerodynamics | None = None
+    rotor_radius: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.arm_length, (int, float)) and math.isfinite(self.arm_length)
@@ -148,13 +153,15 @@ class Vehicle:
             f"{af.name} (omega_max {float(rad_s_to_rpm(w_max)):.0f} rpm)"
         return cls(mass=af.mass, inertia=af.inertia, thrust_coefficient=af.thrust_coefficient,
                    drag_coefficient=af.drag_coefficient, rotor_inertia=af.rotor_inertia, omega_min=af.omega_min,
-                   omega_max=w_max, body_drag=af.body_drag, arm_length=arm, name=name)
+                   omega_max=w_max, body_drag=af.body_drag, arm_length=arm, name=name, motor=af.motor,
+                   rotor_aerodynamics=af.rotor_aerodynamics, rotor_radius=af.rotor_radius)
 
     def params(self) -> dict[str, Any]:
         """The Airframe keyword arguments (everything but the rotors, the name and the layout)."""
         return dict(mass=self.mass, inertia=self.inertia, thrust_coefficient=self.thrust_coefficient,
                     drag_coefficient=self.drag_coefficient, rotor_inertia=self.rotor_inertia,
-                    omega_min=self.omega_min, omega_max=self.omega_max, body_drag=self.body_drag)
+                    omega_min=self.omega_min, omega_max=self.omega_max, body_drag=self.body_drag,
+                    motor=self.motor, rotor_aerodynamics=self.rotor_aerodynamics, rotor_radius=self.rotor_radius)
 
     @property
     def weight(self) -> float:

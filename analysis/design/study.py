@@ -95,7 +95,9 @@ class DesignStudy(Result):
         :class:`~analysis.design.refine.RefineResult` steps; refined: the refined evaluations (improved ones);
         pareto: the final front (discrete and refined); chosen: the recommended design; sensitivity: the
         searches on other vehicles; references: (name, evaluation) of reference airframes; options: the inputs;
-        elapsed_s: wall time [s].
+        elapsed_s: wall time [s]; flights: (design label, flight check as a dict) of the designs flown through
+        their certified losses (``controllers.tracking.flight_check.FlightCheck.to_dict``; ``mrctrl design``
+        adds them with :meth:`with_flights`), empty when none was flown.
     """
 
     status: StudyStatus
@@ -108,6 +110,17 @@ class DesignStudy(Result):
     references: tuple[tuple[str, DesignEvaluation], ...]
     options: dict[str, Any] = field(default_factory=dict)
     elapsed_s: float = 0.0
+    flights: tuple[tuple[str, dict[str, Any]], ...] = ()
+
+    def with_flights(self, flights: Iterable[tuple[str, dict[str, Any]]]) -> DesignStudy:
+        """This study with the flight checks of some of its designs (by label; see the attributes)."""
+        return replace(self, flights=tuple((str(k), dict(v)) for k, v in flights))
+
+    def flight_of(self, e: DesignEvaluation | None) -> dict[str, Any] | None:
+        """The flight check of design ``e`` (None when it was not flown)."""
+        if e is None:
+            return None
+        return next((v for k, v in self.flights if k == e.design.label), None)
 
     @property
     def message(self) -> str:
@@ -115,9 +128,17 @@ class DesignStudy(Result):
         if self.chosen is None:
             return f"no feasible design among {self.search.n_labelled} ({self.search.message})"
         c = self.chosen
-        return (f"recommended: {c.design.label} - {c.losses_survived}/{c.design.n} single rotor losses survived, "
+        text = (f"recommended: {c.design.label} - {c.losses_survived}/{c.design.n} single rotor losses survived, "
                 f"lateral authority {100 * c.lateral_authority:.3g} % of the weight, hover power "
                 f"{c.hover_power:.4g} x flat ({c.verdict})")
+        flight = self.flight_of(c)
+        if flight is not None:
+            claimed, verified = flight["claimed"], flight["verified"]
+            missing = [m for m in claimed if m not in verified]
+            text += f"; flight-verified losses {len(verified)}/{len(claimed)}" + (
+                f" - WARNING: the loss of motor(s) {missing} did not fly (report.md, 'Flight verification')"
+                if missing else "")
+        return text
 
     @property
     def vehicle(self) -> Vehicle:
@@ -139,6 +160,7 @@ class DesignStudy(Result):
             "sensitivity": [s.to_dict() for s in self.sensitivity],
             "references": [{"name": n, **e.to_dict()} for n, e in self.references],
             "options": self.options, "elapsed_s": self.elapsed_s,
+            "flights": [{"design": k, **v} for k, v in self.flights],
         })
 
 

@@ -2,8 +2,8 @@
 (:class:`CampaignRun`: a :class:`~controllers.tracking.TrackingScenario`, its run key and the ``mrctrl track``
 command that reproduces it).
 
-A campaign is the product of its axes (airframes x plants x delays x controllers x trajectories x gusts x
-seeds), minus the combinations an ``[[exclude]]`` table names. Keys (unknown keys are errors naming the entry)::
+A campaign is the product of its axes (airframes x plants x delays x failures x controllers x trajectories x
+gusts x seeds), minus the combinations an ``[[exclude]]`` table names. Keys (unknown keys are errors naming the entry)::
 
     name = "gusts"                 # optional label (default: the spec file's name)
     duration = 4.0                 # s, simulated time of every run (default: each trajectory's own)
@@ -13,6 +13,10 @@ seeds), minus the combinations an ``[[exclude]]`` table names. Keys (unknown key
     controllers = ["mpc", "lqr"]   # mpc (= mpc:fast), mpc:SOLVER (fast, rti, ipopt, sqp, fatrop), lqr, se3
     plants = ["ideal"]             # ideal, realistic or a plant .toml file (relative to the spec file)
     delays = ["none"]              # none, measured or seconds (default ["none"])
+    failures = ["none", "1@2", "3@2:coast"]  # rotor failures: none, or `mrctrl track --fail-rotor` specs
+                                   #   (N@T[:off|coast|stuck|efficiency=K]) joined by "+" (default ["none"])
+    detection = "oracle"           # oracle: told detection_delay after the failure; detect: the detector decides
+    detection_delay = 0.05         # s, the oracle's (default 0)
     observer = true                # the disturbance observer (default true)
     latency_compensation = true    # predict over sensor latency and delay (controllers.latency; default true)
     lost_threshold = 1.0           # m: a larger position error ends the run as tracking_lost (default 1)
@@ -23,16 +27,18 @@ seeds), minus the combinations an ``[[exclude]]`` table names. Keys (unknown key
     configuration = "inward"       # optional (radial tilt): inward | outward
     label = "tangential 20"        # optional: the value in the table's airframe column (default: its name)
     [[exclude]]                    # optional, repeatable: drop the runs matching every key given
-    plant = "realistic"            # axis = value or [values]; axes: airframe, plant, delay, controller,
-    delay = "none"                 #   trajectory, gust, seed
+    plant = "realistic"            # axis = value or [values]; axes: airframe, plant, delay, failure,
+    delay = "none"                 #   controller, trajectory, gust, seed
 
 Reproducibility: a run's scenario depends only on its axis values (and the spec's scalars): its seed is the
 ``seeds`` value itself and seeds the turbulence, the plant's dispersion and the sensor noise exactly as
 ``mrctrl track --seed`` does, so runs that differ only in controller or airframe fly through the same gust
 realisation (paired comparisons), and :attr:`CampaignRun.command` run from the spec file's folder gives the same
 metrics (``measured`` delays aside: they depend on the machine's speed). The run key is
-``run-`` + the first 16 hex digits of the SHA-256 of the canonical JSON of those values; the params hash adds
-the content of the airframe and plant files, so an edited file re-runs its runs.
+``run-`` + the first 16 hex digits of the SHA-256 of the canonical JSON of those values (the failure axis and
+the detection settings only when they are not the defaults, so the keys of a campaign without failures are those
+it had before the axis existed); the params hash adds the content of the airframe and plant files, so an edited
+file re-runs its runs.
 """
 
 from __future__ import annotations
@@ -50,7 +56,7 @@ from typing import Any
 from mrctrl.airframe import Airframe
 from mrctrl.airframe_io import airframe_to_dict, resolve_airframe
 from mrctrl.errors import InputError, MrctrlError
-from mrctrl.plant import PLANTS, PlantModel, get_plant, parse_delay
+from mrctrl.plant import PLANTS, PlantModel, get_plant, parse_delay, parse_fail_rotor
 from mrctrl.references import ALIASES
 from mrctrl.results import json_safe
 from mrctrl.tomlfile import read_toml
@@ -65,12 +71,12 @@ else:  # pragma: no cover
     pass
 
 SPEC_KEYS: tuple[str, ...] = ("name", "duration", "seeds", "trajectories", "gusts", "controllers", "plants",
-                              "delays", "observer", "latency_compensation", "lost_threshold", "airframes",
-                              "exclude")
+                              "delays", "failures", "detection", "detection_delay", "observer",
+                              "latency_compensation", "lost_threshold", "airframes", "exclude")
 """The top-level keys of a campaign spec."""
 AIRFRAME_KEYS: tuple[str, ...] = ("preset", "file", "tilt", "scheme", "configuration", "label")
 """The keys of an ``[[airframes]]`` entry."""
-AXES: tuple[str, ...] = ("airframe", "plant", "delay", "controller", "trajectory", "gust", "seed")
+AXES: tuple[str, ...] = ("airframe", "plant", "delay", "failure", "controller", "trajectory", "gust", "seed")
 """The axes of the product, outermost first (also the table's axis columns and the ``[[exclude]]`` keys)."""
 CONTROLLER_NAMES: tuple[str, ...] = ("mpc", *(f"mpc:{s}" for s in SOLVER_NAMES), "lqr", "se3", "lqr+indi",
                                      "se3+indi")
@@ -178,6 +184,9 @@ class CampaignSpec:
     airframes: tuple[AirframeEntry, ...]
     plants: tuple[PlantEntry, ...]
     delays: tuple[str, ...] = ("none",)
+    failures: tuple[str, ...] = ("none",)
+    detection: str = "oracle"
+    detection_delay: float = 0.0
     controllers: tuple[str, ...] = ("mpc:fast",)
     trajectories: tuple[str, ...] = ("figure8",)
     gusts: tuple[str, ...] = ("none",)
@@ -198,8 +207,8 @@ class CampaignSpec:
     def axis_values(self) -> dict[str, tuple[Any, ...]]:
         """{axis: values} in product order (airframes and plants by label)."""
         return {"airframe": tuple(a.label for a in self.airframes), "plant": tuple(p.label for p in self.plants),
-                "delay": self.delays, "controller": self.controllers, "trajectory": self.trajectories,
-                "gust": self.gusts, "seed": self.seeds}
+                "delay": self.delays, "failure": self.failures, "controller": self.controllers,
+                "trajectory": self.trajectories, "gust": self.gusts, "seed": self.seeds}
 
     def to_dict(self) -> dict[str, Any]:
         """The normalised spec (what ``campaign.json`` stores and :func:`spec_differences` compares)."""
@@ -209,7 +218,11 @@ class CampaignSpec:
             "plants": [p.to_dict() for p in self.plants], "delays": list(self.delays), "observer": self.observer,
             "latency_compensation": self.latency_compensation, "lost_threshold": self.lost_threshold,
             "airframes": [a.to_dict() for a in self.airframes],
-            "exclude": [{k: list(v) for k, v in entry} for entry in self.exclude]})
+            "exclude": [{k: list(v) for k, v in entry} for entry in self.exclude],
+            # the failure keys only when set, so that the folder of a campaign from before them still resumes
+            **({"failures": list(self.failures)} if self.failures != ("none",) else {}),
+            **({"detection": self.detection} if self.detection != "oracle" else {}),
+            **({"detection_delay": self.detection_delay} if self.detection_delay != 0.0 else {})})
 
     def _excluded(self, axes: dict[str, Any]) -> bool:
         return any(all(axes[k] in values for k, values in entry) for entry in self.exclude)
@@ -230,6 +243,12 @@ class CampaignSpec:
     def _run(self, index: int, axes: dict[str, Any], af: AirframeEntry, plant: PlantEntry) -> CampaignRun:
         identity = {**axes, "duration": self.duration, "observer": self.observer,
                     "lost_threshold": self.lost_threshold, "latency_compensation": self.latency_compensation}
+        if axes["failure"] == "none":
+            del identity["failure"]  # the keys of a campaign without failures do not change with the axis
+        elif self.detection == "oracle":
+            identity["detection_delay"] = self.detection_delay
+        if self.detection != "oracle":
+            identity["detection"] = self.detection
         key = "run-" + sha256(identity)[:16]
         params = {**identity, "airframe_sha256": af.digest, "plant_sha256": plant.digest}
         ctrl, _, solver = axes["controller"].partition(":")
@@ -237,7 +256,9 @@ class CampaignSpec:
                                     controller=ctrl, solver=solver or "fast", airframe=af.airframe,
                                     duration=self.duration, observer=self.observer, plant=plant.plant,
                                     delay=axes["delay"], lost_threshold=self.lost_threshold,
-                                    latency_compensation=self.latency_compensation)
+                                    latency_compensation=self.latency_compensation,
+                                    failures=failure_events(axes["failure"], self.detection_delay),
+                                    failure_detection=self.detection)
         argv = ["mrctrl", "track", "--trajectory", axes["trajectory"], "--gust", axes["gust"], "--seed",
                 str(axes["seed"]), "--controller", ctrl]
         if solver:
@@ -246,6 +267,12 @@ class CampaignSpec:
         if self.duration is not None:
             argv += ["--duration", f"{self.duration:g}"]
         argv += ["--plant", plant.spec, "--delay", axes["delay"]]
+        for ev in failure_events(axes["failure"], self.detection_delay):
+            argv += ["--fail-rotor", ev.describe()]
+        if self.detection == "detect":
+            argv += ["--detection-delay", "detect"]
+        elif axes["failure"] != "none":
+            argv += ["--detection-delay", f"{self.detection_delay:g}"]
         if not self.observer:
             argv.append("--no-observer")
         if not self.latency_compensation:
@@ -254,6 +281,13 @@ class CampaignSpec:
             argv += ["--lost-threshold", f"{self.lost_threshold:g}"]
         argv += ["--quiet", "--out", key]
         return CampaignRun(key, index, dict(axes), params, sha256(params), scenario, shlex.join(argv))
+
+
+def failure_events(value: str, detection_delay: float) -> tuple[Any, ...]:
+    """The :class:`~mrctrl.plant.RotorFailureEvent` s of a ``failures`` value (``none`` or specs joined by ``+``)."""
+    if value == "none":
+        return ()
+    return tuple(parse_fail_rotor(part, None, detection_delay) for part in value.split("+"))
 
 
 def load_spec(path: str | Path) -> CampaignSpec:
@@ -358,6 +392,21 @@ def _delay(source: str, entry: str, value: Any) -> str:
         return parse_delay(value).describe()
     except MrctrlError as exc:
         raise _error(source, entry, str(exc)) from exc
+
+
+def _failure(source: str, entry: str, value: Any) -> str:
+    text = _string(source, entry, value)
+    if text.lower() == "none":
+        return "none"
+    try:
+        events = [parse_fail_rotor(part) for part in text.split("+")]
+    except MrctrlError as exc:
+        raise _error(source, entry, str(exc)) from exc
+    motors = [ev.motor for ev in events]
+    if len(set(motors)) != len(motors):
+        raise _error(source, entry, f"{value!r} fails motor(s) {sorted({m for m in motors if motors.count(m) > 1})} "
+                                    "twice")
+    return "+".join(ev.describe() for ev in sorted(events, key=lambda e: (e.time, e.motor)))
 
 
 def _plant(source: str, entry: str, value: Any, base: Path) -> PlantEntry:
@@ -478,6 +527,14 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
     gusts = each("gusts", ["none"], _gust)
     controllers = each("controllers", ["mpc"], _controller)
     delays = each("delays", ["none"], _delay)
+    failures = each("failures", ["none"], _failure)
+    detection = data.get("detection", "oracle")
+    if detection not in ("oracle", "detect"):
+        raise _error(source, "detection", f"must be 'oracle' or 'detect', got {detection!r}")
+    detection_delay = data.get("detection_delay", 0.0)
+    if isinstance(detection_delay, bool) or not isinstance(detection_delay, (int, float)) or \
+            not math.isfinite(detection_delay) or detection_delay < 0:
+        raise _error(source, "detection_delay", f"must be a number of seconds >= 0, got {detection_delay!r}")
     plants = tuple(_plant(source, f"plants[{i}]", v, base)
                    for i, v in enumerate(_list(source, data, "plants", ["ideal"])))
     _unique(source, "plants", [p.label for p in plants])
@@ -491,16 +548,19 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
             raise _error(source, f"airframes[{i}]", f"label {label!r} is also airframes[{labels.index(label)}]'s: "
                                                     "give one of them a label")
     axis_values = {"airframe": tuple(labels), "plant": tuple(p.label for p in plants), "delay": delays,
-                   "controller": controllers, "trajectory": trajectories, "gust": gusts, "seed": seeds}
+                   "failure": failures, "controller": controllers, "trajectory": trajectories, "gust": gusts,
+                   "seed": seeds}
 
     def same(entry: str, v: Any) -> Any:
         return v
 
     normalise = {"airframe": same, "plant": same, "seed": same, "gust": lambda e, v: _string(source, e, v),
-                 "delay": lambda e, v: _delay(source, e, v), "controller": lambda e, v: _controller(source, e, v),
+                 "delay": lambda e, v: _delay(source, e, v), "failure": lambda e, v: _failure(source, e, v),
+                 "controller": lambda e, v: _controller(source, e, v),
                  "trajectory": lambda e, v: _trajectory(source, e, v)}
     exclude = _exclude(source, data.get("exclude", []), axis_values, normalise)
-    spec = CampaignSpec(name=name, seeds=seeds, airframes=afs, plants=plants, delays=delays, controllers=controllers,
+    spec = CampaignSpec(name=name, seeds=seeds, airframes=afs, plants=plants, delays=delays, failures=failures,
+                        detection=detection, detection_delay=float(detection_delay), controllers=controllers,
                         trajectories=trajectories, gusts=gusts, duration=duration, observer=observer,
                         latency_compensation=compensate,
                         lost_threshold=float(lost), exclude=exclude, base_dir=base)

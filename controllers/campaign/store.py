@@ -41,14 +41,14 @@ SPEC_KIND, SPEC_SCHEMA = "mrctrl-campaign", 1
 RUN_KIND, RUN_SCHEMA = "mrctrl-campaign-run", 1
 TABLE_KIND, TABLE_SCHEMA = "mrctrl-campaign-results", 1
 
-_ARROW = {"float": "float64", "int": "int64", "bool": "bool", "str": "string"}
+_ARROW = {"float": "float64", "float | None": "float64", "int": "int64", "bool": "bool", "str": "string"}
 METRIC_COLUMNS: tuple[tuple[str, str], ...] = tuple(
     (f.name, _ARROW[str(f.type)]) for f in dataclasses.fields(TrackingMetrics))
 """Every :class:`~controllers.tracking.TrackingMetrics` field with its column type (null for a run without
 metrics)."""
 COLUMNS: tuple[tuple[str, str], ...] = (
     ("index", "int64"), ("run_key", "string"),
-    ("airframe", "string"), ("plant", "string"), ("delay", "string"), ("controller", "string"),
+    ("airframe", "string"), ("plant", "string"), ("delay", "string"), ("failure", "string"), ("controller", "string"),
     ("trajectory", "string"), ("gust", "string"), ("seed", "int64"),
     ("airframe_name", "string"), ("tilt_deg", "float64"), ("scheme", "string"), ("requested_duration", "float64"),
     ("status", "string"), ("severity", "string"),

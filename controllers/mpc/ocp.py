@@ -43,12 +43,12 @@ import numpy as np
 import scipy.linalg
 
 from mrctrl.airframe import Airframe
+from mrctrl.capability import capability
 from mrctrl.conventions import N_EULER_STATES
 from mrctrl.errors import InputError, NoHoverError
 from mrctrl.model import Model, build_model
 from mrctrl.propulsion import first_order_step
 from mrctrl.references import reference_states
-from mrctrl.trim import hover_trim
 
 from .config import MPCConfig
 
@@ -99,9 +99,10 @@ class TrackingOCP:
         lo, hi = airframe.rotor_limits()
         self.u_scale = float(airframe.omega_max**2)
         try:
-            trim = hover_trim(airframe)
+            trim = capability(airframe, config.authority_threshold).flight_trim  # level, or tilted after a loss
         except NoHoverError as exc:
             raise InputError(f"NMPC needs an airframe that can hover; {exc}") from exc
+        self.trim = trim
         self.u_hover = trim.omega_squared.copy()
         self.u_hover_n = self.u_hover / self.u_scale
         working = hi > 0
@@ -151,11 +152,12 @@ class TrackingOCP:
 
     # ------------------------------------------------------------------ cost pieces
     def hover_state(self, position: np.ndarray | None = None, yaw: float = 0.0) -> np.ndarray:
-        """Model state (nx,) at rest, level, at ``position`` [m] (E) and ``yaw`` [rad] (the rotors, if they are
-        states, at the hover trim)."""
+        """Model state (nx,) at rest at the trim attitude (level, or the tilted trim after a rotor loss), at
+        ``position`` [m] (E) and ``yaw`` [rad] (the rotors, if they are states, at the hover trim)."""
         x = np.zeros(self.nx)
         if position is not None:
             x[0:3] = position
+        x[3:5] = self.trim.euler[0:2]
         x[5] = yaw
         x[N_EULER_STATES:] = self.u_hover_n[:self.n_motor]
         return x

@@ -4,7 +4,7 @@
     attitude_rmse [rad], max_attitude_error [rad]: the rotation angle of R_ref^T R (full-pose error,
         frame independent) over every plant sample;
     saturation_time [s], saturation_fraction: time with at least one working rotor at its speed limit
-        (within 0.1 % of the omega^2 range);
+        (within 0.1 % of the omega^2 range; a rotor that failed mid-flight is not working from its failure on);
     solve_time_median / _p95 / _p99 / _max [s]: CPU time of the controller steps (the simulating thread's,
         :attr:`mrctrl.simulation.SimulationResult.controller_log`): what the controller computed, the same on
         a loaded machine as on a quiet one;
@@ -14,7 +14,11 @@
         the solves the simulator found late, whose command was dropped); deadline_miss_fraction;
     fallbacks: control steps that applied a fallback command; fallback_fraction; control_steps;
     outcome, outcome_reason: how the run ended (:mod:`mrctrl.outcome`: completed, degraded, tracking_lost,
-    crashed, diverged, controller_error), with the thresholds of the scenario.
+    crashed, diverged, controller_error), with the thresholds of the scenario;
+    detection_time [s]: with a failure detector (``failure_detection = "detect"``), the time from the first
+        rotor failure to its declaration (None: no detector, no failure, or never declared);
+    false_detections: the detector's declarations of a rotor that had not failed, or before it failed
+        (:func:`detection_metrics`).
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ METRIC_UNITS: dict[str, str] = {
     "solve_time_p99": "s", "solve_time_max": "s", "step_wall_time_median": "s", "step_wall_time_p99": "s",
     "deadline_misses": "count", "deadline_miss_fraction": "1",
     "fallbacks": "count", "fallback_fraction": "1", "control_steps": "count", "duration": "s", "control_period": "s",
+    "detection_time": "s", "false_detections": "count",
 }
 TIMING_METRICS: frozenset[str] = frozenset({"solve_time_median", "solve_time_p95", "solve_time_p99", "solve_time_max",
                                             "step_wall_time_median", "step_wall_time_p99"})
@@ -73,6 +78,8 @@ class TrackingMetrics:
     exit_status: str
     outcome: str
     outcome_reason: str
+    detection_time: float | None = None
+    false_detections: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """Strict-JSON dict (the ``metrics`` of ``metrics.json``; NaN solve times, e.g. of a run without control
@@ -90,10 +97,29 @@ class TrackingMetrics:
         from mrctrl.errors import InputError
 
         names = [f.name for f in dataclasses.fields(cls)]
-        missing = [n for n in names if n not in data]
+        optional = {f.name for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
+        missing = [n for n in names if n not in data and n not in optional]
         if missing:
             raise InputError(f"tracking metrics lack the field(s) {missing}")
-        return cls(**{n: (float("nan") if data[n] is None else data[n]) for n in names})
+        nullable = {f.name for f in dataclasses.fields(cls) if f.default is None}  # None stays None
+        return cls(**{n: (float("nan") if data[n] is None and n not in nullable else data[n]) for n in names
+                      if n in data})
+
+
+def detection_metrics(detections: Any, failures: Any) -> tuple[float | None, int]:
+    """(detection_time [s], false_detections) of a detector's declarations (objects with ``time``, ``index``)
+    against the run's failures (``time``, ``index``): the first failure's delay to its declaration, None when it
+    has none (or there is no failure); and the declarations that match no failure that had happened."""
+    failed_at = {}
+    for ev in failures:
+        failed_at.setdefault(int(ev.index), float(ev.time))
+    false = sum(1 for d in detections if int(d.index) not in failed_at or d.time < failed_at[int(d.index)] - 1e-9)
+    if not failed_at:
+        return None, false
+    first = min(failed_at, key=lambda i: failed_at[i])
+    start = failed_at[first]
+    hits = [d.time - start for d in detections if int(d.index) == first and d.time >= start - 1e-9]
+    return (float(min(hits)) if hits else None), false
 
 
 def attitude_error_angle(quaternions: np.ndarray, reference_euler: np.ndarray) -> np.ndarray:
@@ -105,14 +131,26 @@ def attitude_error_angle(quaternions: np.ndarray, reference_euler: np.ndarray) -
     return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
 
 
-def saturation_mask(omega_squared: np.ndarray, airframe: Airframe) -> np.ndarray:
-    """(M,) True where at least one working rotor is within SATURATION_MARGIN of a speed limit."""
+def saturation_mask(omega_squared: np.ndarray, airframe: Airframe, failed: np.ndarray | None = None) -> np.ndarray:
+    """(M,) True where at least one working rotor is within SATURATION_MARGIN of a speed limit. ``failed``:
+    (M, n) True where a rotor has failed mid-flight (it is not working from then on: a stopped rotor that has
+    failed is not a saturated one)."""
     lo, hi = airframe.rotor_limits()
-    working = hi > 0
-    span = (hi - lo)[working]
-    u = omega_squared[:, working]
-    return np.any((u >= hi[working] - SATURATION_MARGIN * span) | (u <= lo[working] + SATURATION_MARGIN * span),
-                  axis=1)
+    working = np.broadcast_to(hi > 0, omega_squared.shape)
+    if failed is not None:
+        working = working & ~np.asarray(failed, dtype=bool)
+    span = hi - lo
+    u = omega_squared
+    at_limit = (u >= hi - SATURATION_MARGIN * span) | (u <= lo + SATURATION_MARGIN * span)
+    return np.any(at_limit & working, axis=1)
+
+
+def failed_rotor_mask(sim: SimulationResult) -> np.ndarray:
+    """(M, n) True where a rotor of ``sim`` has failed (from its failure time on)."""
+    failed = np.zeros(np.shape(sim.omega_squared), dtype=bool)
+    for ev in sim.failures:
+        failed[np.asarray(sim.t) >= ev.time - 1e-12, ev.index] = True
+    return failed
 
 
 def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, reference_euler: np.ndarray,
@@ -125,7 +163,7 @@ def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, refer
     pos_err = np.linalg.norm(sim.position - reference_position, axis=1)
     att_err = attitude_error_angle(sim.quaternion, reference_euler)
     dt = np.diff(sim.t)
-    sat = saturation_mask(sim.omega_squared, sim.airframe)[:-1]
+    sat = saturation_mask(sim.omega_squared, sim.airframe, failed_rotor_mask(sim))[:-1]
     duration = float(sim.t[-1] - sim.t[0])
     sat_time = float(np.sum(dt[sat]))
     log = sim.controller_log

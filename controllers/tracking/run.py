@@ -13,7 +13,7 @@ from mrctrl.outcome import Outcome
 from mrctrl.results import Result
 from mrctrl.simulation import SimulationResult, simulate
 
-from .metrics import TrackingMetrics, compute_metrics
+from .metrics import TrackingMetrics, compute_metrics, detection_metrics
 from .scenario import TrackingScenario
 
 
@@ -62,6 +62,12 @@ def run_scenario(scenario: TrackingScenario, progress: bool = False, loop: str =
     ref_pos = np.asarray(sample.position, dtype=float)
     ref_eul = np.asarray(sample.euler, dtype=float)
     metrics, pos_err, att_err, solve = compute_metrics(sim, ref_pos, ref_eul, controller.period, scenario.rules)
+    if scenario.failure_detection == "detect":
+        found, false = detection_metrics(getattr(controller, "detections", []), scenario.failures)
+        metrics = dataclasses.replace(metrics, detection_time=found, false_detections=false)
+        if false and metrics.outcome == "completed":  # a false alarm switched the controller: not a clean run
+            metrics = dataclasses.replace(metrics, outcome="degraded", outcome_reason=(
+                f"completed, but the failure detector declared {false} rotor loss(es) that did not happen"))
     notes = getattr(controller, "notes", ())
     if notes:
         metrics = dataclasses.replace(metrics, outcome_reason=f"{metrics.outcome_reason}; " + "; ".join(notes))

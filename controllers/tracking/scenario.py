@@ -33,6 +33,8 @@ from ..mpc.nmpc import NMPC
 from ..observer import ObserverConfig
 
 TRAJECTORIES: tuple[str, ...] = tuple(REFERENCES)
+FAILURE_DETECTION: tuple[str, ...] = ("oracle", "detect")
+"""How a controller learns of a rotor failure (:attr:`TrackingScenario.failure_detection`)."""
 CONTROLLERS: tuple[str, ...] = ("mpc", "lqr", "se3", "lqr+indi", "se3+indi")
 """``+indi``: the baseline with the INDI attitude inner loop (:mod:`controllers.indi`; its observer estimates the
 force only, INDI measures the torque)."""
@@ -84,6 +86,9 @@ class TrackingScenario:
         latency_compensation: the controller predicts the measured state over the plant's sensor latency and
             the computation delay (:mod:`controllers.latency`; a fixed delay as configured, ``"measured"`` as
             the controller's previous compute time); off when there is neither.
+        failure_detection: ``"oracle"`` (default): each failure is told ``detection_delay`` after it happens;
+            ``"detect"``: the controller's :class:`~controllers.failure_detection.FailureDetector` decides (the
+            events' ``detection_delay`` is then unused), with a controller ready for every single loss.
     """
 
     trajectory: str = "figure8"
@@ -112,6 +117,7 @@ class TrackingScenario:
     latency_compensation: bool = True
     motor_model: bool | None = None
     rotor_aerodynamics: bool = False
+    failure_detection: str = "oracle"
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORIES and self.trajectory != "figure-eight":
@@ -127,6 +133,9 @@ class TrackingScenario:
         object.__setattr__(self, "reference_options", tuple(tuple(kv) for kv in dict(self.reference_options).items()))
         parse_wind_spec(self.gust, int(self.seed))  # validate the spec now, with its own message
         set_ = object.__setattr__
+        if self.failure_detection not in FAILURE_DETECTION:
+            raise InputError(f"TrackingScenario.failure_detection must be one of {FAILURE_DETECTION}, got "
+                             f"{self.failure_detection!r}")
         if not isinstance(self.rotor_aerodynamics, bool):
             raise InputError(f"TrackingScenario.rotor_aerodynamics must be True or False, got "
                              f"{self.rotor_aerodynamics!r}")
@@ -251,25 +260,45 @@ class TrackingScenario:
 
     def build_controller(self, reference: Any) -> Any:
         """The controller of this scenario, tracking ``reference``: the one for the airframe, wrapped in a
-        :class:`~controllers.tracking.failover.FailoverController` when rotor failures are told to it."""
+        :class:`~controllers.tracking.failover.FailoverController` when rotor failures are told to it (a
+        controller per told failure set) or when a detector decides (a controller per single loss, built now:
+        the gain schedule)."""
+        from ..failure_detection import FailureDetector
         from .failover import FailoverController
 
         healthy = self._controller_for(self.airframe, reference)
-        told = sorted((ev for ev in self.failures if ev.detection_delay is not None),
-                      key=lambda ev: ev.time + ev.detection_delay)
-        if not told:
+        detect = self.failure_detection == "detect"
+        told = [] if detect else sorted((ev for ev in self.failures if ev.detection_delay is not None),
+                                        key=lambda ev: ev.time + ev.detection_delay)
+        if not told and not detect:
             return healthy
-        switches, failed, notes = [], [], []
+        sets: list[tuple[int, ...]] = []
+        if detect:
+            working = [i for i in range(self.airframe.n_rotors) if i not in self.airframe.failed_rotors]
+            sets = [(i,) for i in working]
+        failed: list[int] = []
         for ev in told:
             failed.append(ev.index)
-            damaged = self.airframe.with_failed_rotors(failed)
+            sets.append(tuple(sorted(failed)))
+        schedule, notes = {}, []
+        for key in dict.fromkeys(sets):
+            damaged = self.airframe.with_failed_rotors(list(key))
             try:
-                switches.append((ev.time + ev.detection_delay, self._controller_for(damaged, reference)))
+                schedule[key] = self._controller_for(damaged, reference)
             except MrctrlError as exc:
-                notes.append(f"no controller for {damaged.name!r} ({exc}); the failure of motor {ev.motor} is not "
-                             "acted on")
-                break
-        return FailoverController(healthy, switches, notes)
+                if detect and not any(ev.index in key for ev in self.failures):
+                    continue  # a loss that does not happen in this run: nothing to say
+                notes.append(f"no controller for {damaged.name!r} ({exc}); the failure of motor(s) "
+                             f"{[i + 1 for i in key]} is not acted on")
+                schedule[key] = None
+                continue
+            trim = getattr(schedule[key], "trim", None) or getattr(getattr(schedule[key], "ocp", None), "trim", None)
+            if trim is not None and trim.status.value == "marginal" and any(ev.index in key for ev in self.failures):
+                notes.append(f"after the loss of motor(s) {[i + 1 for i in key]} the analysis finds an equilibrium "
+                             "only with rotors on their limits (marginal): no controllable static hover")
+        detector = FailureDetector(self.airframe, healthy.period, self.uses_motor_model) if detect else None
+        return FailoverController(healthy, schedule, [(ev.time + ev.detection_delay, ev.index) for ev in told],
+                                  detector, notes)
 
     def label(self) -> str:
         """A one-line description for plot titles."""
@@ -289,7 +318,9 @@ def scenario_dict(s: TrackingScenario) -> dict[str, Any]:
         "plant_dt": s.plant_dt, "duration": s.simulated_duration(), "authority_threshold": s.authority_threshold,
         "plant": s.plant.name, "plant_model": s.effective_plant().to_dict(), "sensor_noise": s.sensor_noise,
         "delay": s.delay.describe(),
-        "failures": [{"motor": ev.motor, "time": ev.time, "detection_delay": ev.detection_delay} for ev in s.failures],
+        "failures": [{"motor": ev.motor, "time": ev.time, "detection_delay": ev.detection_delay, "mode": ev.mode,
+                      **({"efficiency": ev.efficiency} if ev.mode == "efficiency" else {})} for ev in s.failures],
+        "failure_detection": s.failure_detection,
         "ground": s.ground_height(), "lost_threshold": s.lost_threshold, "degraded_fraction": s.degraded_fraction,
         "latency_compensation": s.latency_compensation,
         "motor_model": s.uses_motor_model,

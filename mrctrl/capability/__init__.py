@@ -9,7 +9,8 @@ answer. Modules:
 * :mod:`.wrench_set` -- the attainable wrench set by LP (scipy's HiGHS) and exact polytopes (:class:`WrenchSet`);
 * :mod:`.polytope` -- vertex enumeration, zonotopes, convex sets (:class:`ConvexSet`);
 * :mod:`.coupling` -- algebraic classes (force-moment coupling of Michieletto, Ryll & Franchi 2018);
-* :mod:`.hover` -- static hover at some attitude and the single-rotor-failure study.
+* :mod:`.hover` -- static hover at some attitude, the single-rotor-failure study and the trim the controllers
+  fly about (:func:`flight_trim`: level, or the least-tilted hover after a rotor loss).
 """
 
 from .actuation import (
@@ -22,10 +23,12 @@ from .actuation import (
 )
 from .coupling import CouplingAnalysis, CouplingClass, ThrustClass, coupling_analysis
 from .hover import (
+    FlightTrim,
     HoverStatus,
     RotorFailure,
     StaticHover,
     euler_for_body_force,
+    flight_trim,
     hover_level,
     hover_possible,
     rotor_failure_study,
@@ -40,7 +43,8 @@ __all__ = [
     "DEFAULT_AUTHORITY_THRESHOLD", "ActuationVerdict", "Capability", "capability", "check_authority_threshold",
     "clear_cache",
     "CouplingAnalysis", "CouplingClass", "ThrustClass", "coupling_analysis",
-    "HoverStatus", "RotorFailure", "StaticHover", "euler_for_body_force", "hover_level", "hover_possible",
+    "FlightTrim", "HoverStatus", "RotorFailure", "StaticHover", "euler_for_body_force", "flight_trim", "hover_level",
+    "hover_possible",
     "rotor_failure_study", "static_hover", "static_hover_of_set",
     "ConvexSet", "section_polytope", "section_vertices", "zonotope", "zonotope_volume",
     "Scaling", "FORCE_DIRECTIONS", "TORQUE_DIRECTIONS", "LPResult", "LPStatus", "WrenchSet",

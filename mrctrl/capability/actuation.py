@@ -39,7 +39,7 @@ from ..conventions import WRENCH_LABELS
 from ..errors import InputError
 from ..linalg import numerical_rank, pseudo_inverse, singular_values
 from .coupling import CouplingClass, ThrustClass, coupling_analysis
-from .hover import RotorFailure, rotor_failure_study
+from .hover import FlightTrim, RotorFailure, flight_trim, rotor_failure_study
 from .polytope import ConvexSet
 from .scaling import Scaling
 from .wrench_set import FORCE_DIRECTIONS, WrenchSet
@@ -162,6 +162,12 @@ class Capability:
     def torque_margin(self) -> float:
         """The smallest of :attr:`max_torque_decoupled` [N m]."""
         return float(min(self.max_torque_decoupled.values()))
+
+    @cached_property
+    def flight_trim(self) -> FlightTrim:
+        """The trim the controllers fly about (:func:`mrctrl.capability.hover.flight_trim`): level hover when
+        the airframe has one, else the least-tilted static hover; raises NoHoverError when there is none."""
+        return flight_trim(self.airframe, self.wrench_set)
 
     @cached_property
     def zero_moment_force_polytope(self) -> ConvexSet:

@@ -47,14 +47,15 @@ import numpy as np
 
 from ..airframe import Airframe
 from ..conventions import rad_s_to_rpm
-from ..errors import InputError
+from ..errors import InputError, NoHoverError
 from ..linalg import numerical_rank
 from ..results import Result, Severity, Status
+from ..trim import HoverTrim, hover_trim
 from .polytope import ConvexSet
 from .wrench_set import WrenchSet
 
-__all__ = ["HoverStatus", "StaticHover", "RotorFailure", "hover_level", "hover_possible", "static_hover",
-           "static_hover_of_set", "euler_for_body_force", "rotor_failure_study", "STRICT_SLACK"]
+__all__ = ["HoverStatus", "StaticHover", "RotorFailure", "FlightTrim", "flight_trim", "hover_level", "hover_possible",
+           "static_hover", "static_hover_of_set", "euler_for_body_force", "rotor_failure_study", "STRICT_SLACK"]
 
 
 class HoverStatus(Status):
@@ -256,6 +257,67 @@ def _strict_tilted(wset: WrenchSet, min_norm: float, max_norm: float, moment_ran
     if not moment_rank_ok or not (min_norm < wset.weight < max_norm):
         return False
     return wset.max_slack({3: 0.0, 4: 0.0, 5: 0.0}) > STRICT_SLACK
+
+
+@dataclass(frozen=True)
+class FlightTrim(HoverTrim):
+    """The equilibrium a controller is built about (:func:`flight_trim`): a :class:`~mrctrl.trim.HoverTrim`
+    (``euler`` its attitude, ``thrust_axis`` the body direction of its force) with the analysis' verdict.
+
+    Attributes (besides those of HoverTrim)
+        status: the :class:`HoverStatus` of the airframe (LEVEL, TILTED or MARGINAL; never NONE).
+        tilt_deg: angle between the hover force and +Z_B [deg] (0 when level).
+    """
+
+    status: HoverStatus
+    tilt_deg: float
+
+    @property
+    def level(self) -> bool:
+        """The trim attitude is level (the hover force along +Z_B)."""
+        return self.tilt_deg == 0.0
+
+    def describe(self) -> str:
+        """One line for a run's notes: the trim's tilt and attitude."""
+        if self.level:
+            return "level hover trim"
+        roll, pitch = np.degrees(self.euler[:2])
+        return (f"hover trim tilted {self.tilt_deg:.3g} deg (roll {roll:+.3g}, pitch {pitch:+.3g} deg), the "
+                f"analysis' least-tilted static hover ({self.status.value})")
+
+
+def flight_trim(airframe: Airframe, wrench_set: WrenchSet | None = None) -> FlightTrim:
+    """The trim every controller flies about: the level hover trim (:func:`mrctrl.trim.hover_trim`, rotors
+    closest to equal) when the airframe hovers level within its rotor limits; otherwise the least-tilted static
+    hover of :func:`static_hover` (a tilted design after a rotor loss), at its attitude and, with the rotors
+    closest to equal at that attitude, its rotor command (the analysis' own when the QP finds none). Raises
+    :class:`~mrctrl.errors.NoHoverError` when there is no static equilibrium at any attitude.
+    ``wrench_set``: the airframe's :class:`WrenchSet` when already built (``capability(af).wrench_set``)."""
+    try:
+        level = hover_trim(airframe)
+    except NoHoverError:
+        level = None
+    if level is not None:
+        status = HoverStatus.LEVEL if not airframe.failed_rotors else static_hover_of_set(
+            wrench_set if wrench_set is not None else WrenchSet.from_airframe(airframe)).status
+        if status in (HoverStatus.TILTED, HoverStatus.NONE):  # level only on the limits: not a strict hover
+            status = HoverStatus.MARGINAL
+        return FlightTrim(level.omega_squared, level.omega, level.rpm, level.euler, level.wrench_required,
+                          level.residual, status, 0.0)
+    hover = static_hover_of_set(wrench_set if wrench_set is not None else WrenchSet.from_airframe(airframe))
+    if not hover.equilibrium:
+        raise NoHoverError(f"airframe {airframe.name!r} has no static equilibrium at any attitude within its rotor "
+                           f"limits (failed rotors {[i + 1 for i in airframe.failed_rotors]}): {hover.message}")
+    try:
+        trim = hover_trim(airframe, hover.euler)
+        u = trim.omega_squared
+    except NoHoverError:  # the least tilt lies on the limits: keep the analysis' LP command
+        u = np.asarray(hover.omega_squared, dtype=float)
+    E = airframe.movement_matrix()
+    wrench = np.concatenate([hover.force_body, np.zeros(3)])
+    omega = np.sqrt(np.maximum(u, 0.0))
+    return FlightTrim(u, omega, rad_s_to_rpm(omega), np.asarray(hover.euler, dtype=float), wrench, E @ u - wrench,
+                      hover.status, float(hover.tilt_deg))
 
 
 @dataclass(frozen=True)

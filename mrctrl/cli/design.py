@@ -8,16 +8,20 @@
                   [--refine condition,authority,power|none] [--refine-max-tilt DEG] [--refine-starts N]
                   [--no-sensitivity]
                   [--sensitivity-thrust-to-weight X] [--authority-threshold F] [--no-figure] [--json] [--quiet]
-                  --out DIR
+                  [--fly recommended|pareto|none] [--fly-seeds N] --out DIR
 
 The vehicle parameters (mass, inertia, b, d, rotor limits, arm length) come from ``--airframe`` (default: the
 paper's Hexa X), ``--thrust-to-weight`` rescales omega_max so that the flat design has that ratio. The search
 enumerates every spin order x cant-sign pattern x cant angle x dihedral of the ring, reduced by its rotations
-and mirrors, refines the Pareto designs' per-rotor angles, repeats the search without the upper rotor limit
-and with a higher thrust-to-weight ratio, and writes ``DIR/pareto.csv``, ``DIR/classes.csv``,
-``DIR/pareto.png``, ``DIR/designs/*.toml`` (airframe files every command loads), ``DIR/report.md`` and
-``DIR/manifest.json`` (:mod:`analysis.design.files`). Exit code 0 when a feasible design was found, 1 when
-none is (the files are written either way), 2 on bad input.
+and mirrors, refines the Pareto designs' per-rotor angles, repeats the search without the upper rotor limit and
+with a higher thrust-to-weight ratio, and writes ``DIR/pareto.csv``, ``DIR/classes.csv``, ``DIR/pareto.png``,
+``DIR/designs/*.toml`` (airframe files every command loads), ``DIR/report.md`` and ``DIR/manifest.json``
+(:mod:`analysis.design.files`). ``--fly`` then flies the recommended design (default), one design per group of
+the front that is equal in every objective (``pareto``), or none, through every single loss the analysis
+certifies, on the ideal and the realistic plant with the NMPC, SE(3) and the LQR
+(:func:`controllers.tracking.flight_check.fly_losses`); the report, ``pareto.csv`` and the verdict line give
+the flight-verified losses beside the analytic count, and say so when a certified loss did not fly. Exit code 0
+when a feasible design was found, 1 when none is (the files are written either way), 2 on bad input.
 """
 
 from __future__ import annotations
@@ -81,6 +85,12 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="evaluate them on the running Dask cluster whose scheduler is at ADDRESS "
                             "(tcp://HOST:PORT; its workers run the same mrctrl)")
+    p.add_argument("--fly", choices=("recommended", "pareto", "none"), default="recommended",
+                   help="fly the recommended design (default), one design per equal-objective group of the front, "
+                        "or none through every single loss the analysis certifies (ideal and realistic plant, "
+                        "NMPC, SE(3), LQR): the flight-verified losses")
+    p.add_argument("--fly-seeds", type=int, default=1, metavar="N",
+                   help="seeds per plant and controller of the flights (default 1)")
     p.add_argument("--json", action="store_true", help="print the study summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, help="output folder")
@@ -161,6 +171,29 @@ def build_study_inputs(args: argparse.Namespace) -> dict[str, Any]:
                 authority_threshold=args.authority_threshold)
 
 
+def fly_designs(study: Any, which: str, seeds: int, client: Any = None, progress: bool = False
+                ) -> list[tuple[str, dict[str, Any]]]:
+    """(label, flight check dict) of the designs ``which`` names ("recommended" or "pareto": the first of each
+    group of front designs equal in every objective that claims a loss), flown by
+    :func:`controllers.tracking.flight_check.fly_losses`."""
+    from analysis.design.objectives import equivalence_groups
+    from controllers.tracking.flight_check import fly_losses
+
+    chosen = study.chosen
+    designs = [chosen] if which == "recommended" else \
+        [g[0] for g in equivalence_groups(study.pareto, study.objectives) if (g[0].losses_survived or 0) > 0]
+    if which == "pareto" and chosen is not None and all(d is not chosen for d in designs):
+        designs.insert(0, chosen)
+    out = []
+    for i, e in enumerate(designs):
+        name = f"{i + 1:02d}-{e.design.spin_string}"
+        af = e.design.airframe(study.vehicle, name)
+        plants = ("ideal", "realistic") if af.motor is not None else ("ideal",)  # realistic needs motor dynamics
+        check = fly_losses(af, plants=plants, seeds=tuple(range(seeds)), client=client, progress=progress)
+        out.append((e.design.label, check.to_dict()))
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Execute ``mrctrl design``."""
     from analysis.design import design_study
@@ -175,8 +208,13 @@ def run(args: argparse.Namespace) -> int:
         from controllers.campaign import local_client, remote_client
 
         cluster = remote_client(args.scheduler) if args.scheduler is not None else local_client(args.workers)
+    if isinstance(args.fly_seeds, bool) or args.fly_seeds < 1:
+        raise InputError(f"--fly-seeds must be an integer >= 1, got {args.fly_seeds!r}")
     with cluster as client:
         study = design_study(**inputs, progress=not args.quiet and sys.stderr.isatty(), client=client)
+        if args.fly != "none" and study.chosen is not None:
+            study = study.with_flights(fly_designs(study, args.fly, args.fly_seeds, client,
+                                                   progress=not args.quiet and sys.stderr.isatty()))
     files = write_study(study, out, figure=not args.no_figure,
                         cli_options={k: v for k, v in vars(args).items() if k != "func"})
     if args.json:

@@ -3,7 +3,7 @@
     mrctrl track --trajectory figure8 --gust dryden:moderate --seed 1 --controller mpc [--solver fast]
                  [--airframe NAME|FILE.toml] [--tilt DEG] [--scheme radial|tangential] [--duration S]
                  [--plant ideal|realistic|FILE.toml] [--delay none|measured|SECONDS] [--fail-rotor N@T ...]
-                 [--detection-delay S] [--ground Z|none] [--lost-threshold M] [--no-observer]
+                 [--detection-delay S|never|detect] [--ground Z|none] [--lost-threshold M] [--no-observer]
                  [--no-latency-compensation] [--motor-model auto|on|off] [--rotor-aerodynamics] [--period S]
                  [--sensor-noise SIGMA] [--quiet] [--overwrite] --out DIR
 
@@ -91,8 +91,10 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                         "velocity m/s, rates rad/s), seeded by --seed; replaces the plant's sensor noise")
     p.add_argument("--delay", default="none", help="computation delay: none (default), measured (the controller's "
                                                    "solve time, in CPU time) or seconds")
-    p.add_argument("--detection-delay", default="0", metavar="S|never",
-                   help="time from a --fail-rotor failure until the controller is told (default 0)")
+    p.add_argument("--detection-delay", default="0", metavar="S|never|detect",
+                   help="time from a --fail-rotor failure until the controller is told (default 0), 'never', or "
+                        "'detect': the controller's failure detector decides (observer residuals and rotor-speed "
+                        "telemetry), with a controller ready for every single loss")
     p.add_argument("--lost-threshold", type=float, default=1.0,
                    help="position error [m] above which the run counts as tracking_lost (default 1)")
     add_run_options(p)
@@ -113,9 +115,8 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
     if args.period is not None:
         kw["mpc_period" if args.controller == "mpc" else "lqr_period"] = args.period
     detect = str(args.detection_delay).strip().lower()
-    detection = None if detect == "never" else positive("--detection-delay [s]", _number(args.detection_delay,
-                                                                                        "--detection-delay"),
-                                                        allow_zero=True)
+    detection = None if detect in ("never", "detect") else \
+        positive("--detection-delay [s]", _number(args.detection_delay, "--detection-delay"), allow_zero=True)
     failures = tuple(parse_fail_rotor(spec, airframe.n_rotors, detection) for spec in args.fail_rotor)
     if args.sensor_noise is not None:
         positive("--sensor-noise", args.sensor_noise, allow_zero=True)
@@ -127,7 +128,8 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
                             rotor_aerodynamics=args.rotor_aerodynamics,
                             sensor_noise=args.sensor_noise, authority_threshold=args.authority_threshold,
                             plant=args.plant, delay=args.delay, failures=failures,
-                            ground=parse_ground(args.ground, "default"), lost_threshold=args.lost_threshold, **kw)
+                            ground=parse_ground(args.ground, "default"), lost_threshold=args.lost_threshold,
+                            failure_detection="detect" if detect == "detect" else "oracle", **kw)
 
 
 def _number(text: Any, option: str) -> float:
