@@ -15,8 +15,9 @@ re-simulated -- and write ``report.md``, ``summary.json`` and figures.
   detector (``detection = "detect"``); position RMSE and maximum position error [m]: ``*_median``,
   ``*_p90``, ``*_max``; solve times [s]: ``solve_median`` (median over runs of each run's median),
   ``solve_p95`` (median of the runs' p95), ``solve_p99_max`` (the largest p99 of any run), ``solve_max``;
-  ``deadline_misses`` (sum), ``deadline_miss_runs`` (runs with at least one), ``deadline_miss_fraction``
-  (misses / control steps, pooled), ``fallback_fraction`` (pooled).
+  ``saturation_median`` (of the runs' saturation fractions) and ``rotor_rate_median`` [1/s] (of their
+  rotor-speed RMS rates: the actuator activity); ``deadline_misses`` (sum), ``deadline_miss_runs`` (runs with
+  at least one), ``deadline_miss_fraction`` (misses / control steps, pooled), ``fallback_fraction`` (pooled).
 * :func:`worst_runs` -> the runs that went worst (lost vehicle first, then the largest maximum error), each
   with its command.
 * :func:`write_campaign_report` (folder) -> :class:`CampaignReport`: the report folder, written in one piece
@@ -132,6 +133,9 @@ def _group_stats(g: Any) -> dict[str, Any]:
     mx = _finite(ok["solve_time_max"])
     d["solve_p99_max"] = float(np.max(p99)) if p99.size else float("nan")
     d["solve_max"] = float(np.max(mx)) if mx.size else float("nan")
+    d["saturation_median"] = percentile(_finite(ok["saturation_fraction"]), 50)
+    d["rotor_rate_median"] = percentile(_finite(ok["rotor_rate_rms"]), 50) if "rotor_rate_rms" in ok.columns \
+        else float("nan")
     survived = n - d["failed"]
     d["survived"] = survived
     d["rate_survived"] = survived / n if n else float("nan")
@@ -184,6 +188,14 @@ def _ms(x: float) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{1e3 * x:.2f}"
 
 
+def _pct(x: float) -> str:
+    return "-" if not math.isfinite(x) else f"{100 * x:.3g}"
+
+
+def _num(x: float) -> str:
+    return "-" if not math.isfinite(x) else f"{x:.3g}"
+
+
 def _rate(d: dict[str, Any], name: str) -> str:
     n = d["with_result"]
     if not n:
@@ -206,11 +218,12 @@ def statistics_table(stats: Any, by: list[str]) -> list[str]:
         lines.append(f"| {' | '.join(str(d[a]) for a in by)} | {d['runs']} | {_cm(d['rmse_median'])} / "
                      f"{_cm(d['rmse_p90'])} / {_cm(d['rmse_max'])} | {_cm(d['max_error_median'])} / "
                      f"{_cm(d['max_error_p90'])} / {_cm(d['max_error_max'])} |")
-    lines += ["", f"| {head} | completed | degraded | vehicle lost (failed) | no result |",
-              "|" + "---|" * (len(by) + 4)]
+    lines += ["", f"| {head} | completed | degraded | vehicle lost (failed) | no result | saturation median [%] | "
+              "rotor rate RMS median [1/s] |", "|" + "---|" * (len(by) + 6)]
     for d in records:
         lines.append(f"| {' | '.join(str(d[a]) for a in by)} | {_rate(d, 'completed')} | {_rate(d, 'degraded')} | "
-                     f"{_rate(d, 'failed')} | {d['errors']} |")
+                     f"{_rate(d, 'failed')} | {d['errors']} | {_pct(d['saturation_median'])} | "
+                     f"{_num(d['rotor_rate_median'])} |")
     if "failure" in by or any(d.get("detected") or d.get("false_detections") for d in records):
         lines += ["", f"| {head} | survived (not lost) | detected | median detection [ms] | false alarms |",
                   "|" + "---|" * (len(by) + 4)]

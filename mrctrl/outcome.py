@@ -12,7 +12,10 @@ controller_err failed    the controller raised or returned something that is not
 tracking_lost  failed    the position error exceeded ``lost_threshold`` (default 1 m) at some instant
 degraded       degraded  completed, but the controller fell back on more than ``degraded_fraction`` (default 5 %)
                          of its steps, or, with the ``measured`` delay, missed more than that fraction of its
-                         deadlines (a solve longer than the control period)
+                         deadlines (a solve longer than the control period), or a working rotor sat at a speed
+                         limit more than ``saturation_limit`` (75 %) of the time, or the rotor speeds swung
+                         faster than ``activity_limit`` (RMS rate over omega_max, :func:`activity_limit`: a
+                         limit cycle)
 completed      ok        none of the above
 ============== ========= =======================================================================================
 
@@ -50,13 +53,38 @@ _FROM_EXIT = {ExitStatus.CRASHED: Outcome.CRASHED, ExitStatus.NON_FINITE: Outcom
               ExitStatus.DIVERGED: Outcome.DIVERGED, ExitStatus.CONTROLLER_ERROR: Outcome.CONTROLLER_ERROR}
 
 
+SATURATION_LIMIT: float = 0.75
+"""Default share of the run with a working rotor at a speed limit above which a completed run is degraded."""
+ACTIVITY_SLEW_SHARE: float = 0.25
+"""The default actuator-activity limit is this share of ``1 / tau_m`` (the airframe's mean motor time constant):
+a full-range bang-bang of every rotor at 3.5 Hz through the default 30/60 ms motors is 7.3 /s RMS against a limit
+of 5.6 /s, flights in moderate turbulence on the realistic plant stay below 4 /s."""
+DEFAULT_ACTIVITY_LIMIT: float = 5.0
+"""The actuator-activity limit [1/s] of an airframe that gives no motor dynamics."""
+
+
+def activity_limit(airframe: Any) -> float:
+    """The default limit [1/s] on the rotor-speed RMS rate (normalised by omega_max) of ``airframe``:
+    :data:`ACTIVITY_SLEW_SHARE` / tau_m, or :data:`DEFAULT_ACTIVITY_LIMIT` without motor dynamics."""
+    motor = getattr(airframe, "motor", None)
+    if motor is None or motor.ideal:
+        return DEFAULT_ACTIVITY_LIMIT
+    return ACTIVITY_SLEW_SHARE / motor.time_constant
+
+
 @dataclass(frozen=True)
 class OutcomeRules:
     """The thresholds of the outcome: ``lost_threshold`` [m] on the position error, ``degraded_fraction`` of
-    control steps that fell back or (measured delay) missed their deadline."""
+    control steps that fell back or (measured delay) missed their deadline, ``saturation_limit`` the share of
+    the run with a working rotor at a speed limit and ``activity_limit`` [1/s] the RMS rate of the rotor speeds
+    (normalised by omega_max; None: :func:`activity_limit` of the airframe) above which a completed run is
+    degraded (the rotors limit-cycle or sit on their limits: the tracking numbers are not those of a
+    controller in control)."""
 
     lost_threshold: float = 1.0
     degraded_fraction: float = 0.05
+    saturation_limit: float = SATURATION_LIMIT
+    activity_limit: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lost_threshold", positive("OutcomeRules.lost_threshold [m]", self.lost_threshold))
@@ -64,13 +92,24 @@ class OutcomeRules:
         if frac >= 1:
             raise InputError(f"OutcomeRules.degraded_fraction must be < 1, got {frac!r}")
         object.__setattr__(self, "degraded_fraction", frac)
+        sat = positive("OutcomeRules.saturation_limit", self.saturation_limit)
+        if sat > 1:
+            raise InputError(f"OutcomeRules.saturation_limit must be a share of the run in (0, 1], got {sat!r}")
+        object.__setattr__(self, "saturation_limit", sat)
+        if self.activity_limit is not None:
+            object.__setattr__(self, "activity_limit", positive("OutcomeRules.activity_limit [1/s]",
+                                                                self.activity_limit))
 
 
 def run_outcome(sim: SimulationResult, position_error: np.ndarray | None = None, *, fallback_fraction: float = 0.0,
-                deadline_miss_fraction: float = 0.0, rules: OutcomeRules | None = None) -> tuple[Outcome, str]:
+                deadline_miss_fraction: float = 0.0, rules: OutcomeRules | None = None,
+                saturation_fraction: float = 0.0, rotor_rate_rms: float = 0.0,
+                oscillation_hz: float | None = None) -> tuple[Outcome, str]:
     """The outcome of ``sim`` and the reason in words (module docstring). ``position_error`` (N,) [m] against
-    the reference, when there is one; the fractions are of the control steps. Deadline misses count only when
-    the run's delay is ``measured`` (otherwise the solve time did not affect the plant)."""
+    the reference, when there is one; the fallback and deadline fractions are of the control steps. Deadline
+    misses count only when the run's delay is ``measured`` (otherwise the solve time did not affect the plant).
+    ``saturation_fraction`` (of the run) and ``rotor_rate_rms`` [1/s], with its dominant ``oscillation_hz``
+    [Hz]: the actuator activity (:class:`OutcomeRules`)."""
     r = rules or OutcomeRules()
     if sim.status in _FROM_EXIT:
         return _FROM_EXIT[sim.status], sim.message
@@ -87,8 +126,17 @@ def run_outcome(sim: SimulationResult, position_error: np.ndarray | None = None,
     if sim.delay.kind == "measured" and deadline_miss_fraction > r.degraded_fraction:
         reasons.append(f"{100 * deadline_miss_fraction:.3g} % of the solves missed their deadline")
     if reasons:
-        return Outcome.DEGRADED, "completed, but " + " and ".join(reasons) + \
-            f" (more than {100 * r.degraded_fraction:g} %)"
+        reasons[-1] += f" (more than {100 * r.degraded_fraction:g} %)"
+    if saturation_fraction > r.saturation_limit:
+        reasons.append(f"a rotor was at a speed limit {100 * saturation_fraction:.3g} % of the time (more than "
+                       f"{100 * r.saturation_limit:g} %)")
+    limit = activity_limit(sim.airframe) if r.activity_limit is None else r.activity_limit
+    if rotor_rate_rms > limit:
+        tone = "" if oscillation_hz is None else f", dominant {oscillation_hz:.3g} Hz"
+        reasons.append(f"the rotor speeds swung at {rotor_rate_rms:.3g} omega_max/s RMS{tone} (more than "
+                       f"{limit:.3g}: a limit cycle, not control)")
+    if reasons:
+        return Outcome.DEGRADED, "completed, but " + " and ".join(reasons)
     return Outcome.COMPLETED, sim.message
 
 

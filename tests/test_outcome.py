@@ -204,3 +204,57 @@ def test_track_refuses_absurd_durations_and_sensor_noise(tmp_path, capsys):
         assert main(["track", "--trajectory", "hover", "--quiet", "--out", str(tmp_path / "x"), *args]) == 2
         assert match in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+# ---------------------------------------------------------------------------------------------- actuator activity
+def _bang_bang(frequency=3.5, duration=2.0):
+    """Every rotor swinging between 800 and 5200 rpm (half of them in antiphase) through the default motors:
+    issue 21's limit cycle of the old NMPC on the realistic plant, without a controller."""
+    from mrctrl.plant import get_plant
+
+    half = 0.5 / frequency
+    times = tuple(np.arange(0.0, duration, half))
+    rows = tuple(tuple([800.0 if k % 2 else 5200.0] * 3 + [5200.0 if k % 2 else 800.0] * 3) for k in range(len(times)))
+    plant = get_plant("ideal").replace(name="motors", motors=FLAT.motor)
+    return simulate(FLAT, duration, rpm_schedule=RpmSchedule(times, rows), plant=plant, ground=None,
+                    max_position=1e9, max_rate=1e9)
+
+
+def test_a_limit_cycle_is_degraded_with_its_frequency():
+    from controllers.tracking.metrics import actuator_activity
+    from mrctrl.outcome import activity_limit
+
+    sim = _bang_bang()
+    rms, tone = actuator_activity(sim, 0.01)
+    assert tone == pytest.approx(3.5, abs=0.5) and rms > activity_limit(FLAT)
+    outcome, reason = run_outcome(sim, rotor_rate_rms=rms, oscillation_hz=tone)
+    assert outcome is Outcome.DEGRADED and "limit cycle" in reason and "3.5 Hz" in reason
+    # the same motion at a tenth of the frequency is control, not a limit cycle
+    slow_rms, _ = actuator_activity(_bang_bang(0.35, 6.0), 0.01)
+    assert slow_rms < activity_limit(FLAT)
+    assert activity_limit(FLAT) == pytest.approx(0.25 / FLAT.motor.time_constant)
+    assert activity_limit(FLAT.replace(motor=None)) == 5.0
+
+
+def test_saturating_most_of_the_time_is_degraded_and_the_limits_are_configurable():
+    sim = simulate(FLAT, 0.1, rpm_schedule=RpmSchedule((0.0,), (tuple(float(r) for r in hover_trim(FLAT).rpm),)))
+    assert run_outcome(sim, saturation_fraction=0.7)[0] is Outcome.COMPLETED
+    outcome, reason = run_outcome(sim, saturation_fraction=0.8)
+    assert outcome is Outcome.DEGRADED and "at a speed limit 80 % of the time (more than 75 %)" in reason
+    assert run_outcome(sim, saturation_fraction=0.7, rules=OutcomeRules(saturation_limit=0.6))[0] is Outcome.DEGRADED
+    assert run_outcome(sim, rotor_rate_rms=2.0, rules=OutcomeRules(activity_limit=1.0))[0] is Outcome.DEGRADED
+    with pytest.raises(InputError, match="saturation_limit"):
+        OutcomeRules(saturation_limit=1.5)
+    with pytest.raises(InputError, match="activity_limit"):
+        OutcomeRules(activity_limit=-1.0)
+
+
+def test_track_reports_the_activity_and_exits_3_past_the_limit(tmp_path):
+    out = tmp_path / "run"
+    code = main(["track", "--trajectory", "hover", "--controller", "lqr", "--duration", "1", "--plant", "realistic",
+                 "--activity-limit", "0.01", "--quiet", "--out", str(out)])
+    doc = json.loads((out / "metrics.json").read_text())
+    m = doc["metrics"]
+    assert code == 3 and doc["outcome"] == "degraded" and "limit cycle" in doc["outcome_reason"]
+    assert m["rotor_rate_rms"] > 0.01 and m["rotor_oscillation_hz"] > 0
+    assert doc["units"]["rotor_rate_rms"] == "1/s" and doc["scenario"]["activity_limit"] == 0.01

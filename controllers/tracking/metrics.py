@@ -18,7 +18,11 @@
     detection_time [s]: with a failure detector (``failure_detection = "detect"``), the time from the first
         rotor failure to its declaration (None: no detector, no failure, or never declared);
     false_detections: the detector's declarations of a rotor that had not failed, or before it failed
-        (:func:`detection_metrics`).
+        (:func:`detection_metrics`);
+    rotor_rate_rms [1/s]: RMS over the run and the working rotors of d omega / dt / omega_max (actual speeds, one
+        control period apart),
+        rotor_oscillation_hz [Hz]: the dominant frequency (>= 0.5 Hz) of their speed fluctuations
+        (:func:`actuator_activity`); above the outcome rules' limit the run is degraded (a limit cycle).
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ METRIC_UNITS: dict[str, str] = {
     "solve_time_p99": "s", "solve_time_max": "s", "step_wall_time_median": "s", "step_wall_time_p99": "s",
     "deadline_misses": "count", "deadline_miss_fraction": "1",
     "fallbacks": "count", "fallback_fraction": "1", "control_steps": "count", "duration": "s", "control_period": "s",
-    "detection_time": "s", "false_detections": "count",
+    "detection_time": "s", "false_detections": "count", "rotor_rate_rms": "1/s", "rotor_oscillation_hz": "Hz",
 }
 TIMING_METRICS: frozenset[str] = frozenset({"solve_time_median", "solve_time_p95", "solve_time_p99", "solve_time_max",
                                             "step_wall_time_median", "step_wall_time_p99"})
@@ -80,6 +84,8 @@ class TrackingMetrics:
     outcome_reason: str
     detection_time: float | None = None
     false_detections: int = 0
+    rotor_rate_rms: float = 0.0
+    rotor_oscillation_hz: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Strict-JSON dict (the ``metrics`` of ``metrics.json``; NaN solve times, e.g. of a run without control
@@ -145,6 +151,32 @@ def saturation_mask(omega_squared: np.ndarray, airframe: Airframe, failed: np.nd
     return np.any(at_limit & working, axis=1)
 
 
+def actuator_activity(sim: SimulationResult, period: float | None = None) -> tuple[float, float | None]:
+    """(RMS rate [1/s], dominant frequency [Hz] or None) of the rotor speeds of ``sim`` over omega_max, over the
+    rotors that work for the whole run (a failing rotor's stop is not activity): the RMS of the rate between
+    samples ``period`` [s] apart (the control period: on a plant without motor lag the speed steps at every
+    command, and its plant-step difference would measure the step size, not the motion; None: every sample),
+    and the peak at or above 0.5 Hz of the Hann-windowed power spectrum of the speeds less their means, summed
+    over the rotors."""
+    lo, hi = sim.airframe.rotor_limits()
+    failing = {ev.index for ev in sim.failures}
+    keep = [i for i in range(len(hi)) if hi[i] > 0 and i not in failing]
+    w = np.asarray(sim.rotor_speed, dtype=float)[:, keep] / sim.airframe.omega_max
+    t = np.asarray(sim.t, dtype=float)
+    if w.shape[0] < 3 or not keep:
+        return 0.0, None
+    stride = 1 if period is None else max(int(round(float(period) / float(np.median(np.diff(t))))), 1)
+    ws, ts = w[::stride], t[::stride]
+    rms = float(np.sqrt(np.mean((np.diff(ws, axis=0) / np.diff(ts)[:, None]) ** 2))) if ws.shape[0] > 1 else 0.0
+    x = w - w.mean(axis=0)
+    spectrum = np.sum(np.abs(np.fft.rfft(x * np.hanning(x.shape[0])[:, None], axis=0)) ** 2, axis=1)
+    freq = np.fft.rfftfreq(x.shape[0], d=float(np.median(np.diff(t))))
+    band = freq >= 0.5
+    if not band.any() or not np.any(spectrum[band] > 0):
+        return rms, None
+    return rms, float(freq[band][int(np.argmax(spectrum[band]))])
+
+
 def failed_rotor_mask(sim: SimulationResult) -> np.ndarray:
     """(M, n) True where a rotor of ``sim`` has failed (from its failure time on)."""
     failed = np.zeros(np.shape(sim.omega_squared), dtype=bool)
@@ -177,8 +209,11 @@ def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, refer
     steps = len(log)
     miss_fraction = misses / steps if steps else 0.0
     fallback_fraction = fallbacks / steps if steps else 0.0
+    rate_rms, tone = actuator_activity(sim, control_period)
+    saturation = sat_time / duration if duration > 0 else 0.0
     outcome, reason = run_outcome(sim, pos_err, fallback_fraction=fallback_fraction,
-                                  deadline_miss_fraction=miss_fraction, rules=rules)
+                                  deadline_miss_fraction=miss_fraction, rules=rules, saturation_fraction=saturation,
+                                  rotor_rate_rms=rate_rms, oscillation_hz=tone)
     pct = (lambda p: float(np.percentile(solve, p))) if solve.size else (lambda p: float("nan"))
     metrics = TrackingMetrics(
         position_rmse=float(np.sqrt(np.mean(pos_err**2))),
@@ -186,7 +221,7 @@ def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, refer
         attitude_rmse=float(np.sqrt(np.mean(att_err**2))),
         max_attitude_error=float(np.max(att_err)),
         saturation_time=sat_time,
-        saturation_fraction=sat_time / duration if duration > 0 else 0.0,
+        saturation_fraction=saturation,
         solve_time_median=pct(50), solve_time_p95=pct(95), solve_time_p99=pct(99),
         solve_time_max=float(np.max(solve)) if solve.size else float("nan"),
         step_wall_time_median=float(np.percentile(wall, 50)) if wall.size else float("nan"),
@@ -202,5 +237,7 @@ def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, refer
         exit_status=sim.status.value,
         outcome=outcome.value,
         outcome_reason=reason,
+        rotor_rate_rms=rate_rms,
+        rotor_oscillation_hz=tone,
     )
     return metrics, pos_err, att_err, solve

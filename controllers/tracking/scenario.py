@@ -18,7 +18,7 @@ from typing import Any
 from mrctrl.airframe import Airframe
 from mrctrl.capability import check_authority_threshold
 from mrctrl.errors import InputError, MrctrlError
-from mrctrl.outcome import OutcomeRules
+from mrctrl.outcome import SATURATION_LIMIT, OutcomeRules
 from mrctrl.plant import PlantModel, RotorFailureEvent, SensorModel, get_plant, parse_delay
 from mrctrl.references import REFERENCES, get_reference
 from mrctrl.validation import finite, positive
@@ -73,7 +73,9 @@ class TrackingScenario:
         failures: rotor failures mid-flight (:class:`~mrctrl.plant.RotorFailureEvent`, 1-based motors).
         ground: the ground plane's height in E [m] (z below it is a crash), None for no ground; default 1 m
             below the reference's start.
-        lost_threshold, degraded_fraction: the outcome rules (:class:`mrctrl.outcome.OutcomeRules`).
+        lost_threshold, degraded_fraction, saturation_limit, activity_limit: the outcome rules
+            (:class:`mrctrl.outcome.OutcomeRules`: a run that saturates most of the time or whose rotors limit-cycle
+            is degraded).
         authority_threshold: the actuation verdict's threshold (:func:`mrctrl.capability.capability`).
         motor_model: the controller models the airframe's motor lag: the NMPC in its prediction
             (:attr:`MPCConfig.motor_model`), and all three in their observer where the vehicle's authority asks
@@ -113,6 +115,8 @@ class TrackingScenario:
     ground: float | None | str = "default"
     lost_threshold: float = 1.0
     degraded_fraction: float = 0.05
+    saturation_limit: float = SATURATION_LIMIT
+    activity_limit: float | None = None
     authority_threshold: float | None = None
     latency_compensation: bool = True
     motor_model: bool | None = None
@@ -193,7 +197,7 @@ class TrackingScenario:
     def rules(self) -> OutcomeRules:
         """The outcome rules of this scenario."""
         try:
-            return OutcomeRules(self.lost_threshold, self.degraded_fraction)
+            return OutcomeRules(self.lost_threshold, self.degraded_fraction, self.saturation_limit, self.activity_limit)
         except ValueError as exc:
             raise InputError(f"TrackingScenario: {exc}") from exc
 
@@ -322,6 +326,7 @@ def scenario_dict(s: TrackingScenario) -> dict[str, Any]:
                       **({"efficiency": ev.efficiency} if ev.mode == "efficiency" else {})} for ev in s.failures],
         "failure_detection": s.failure_detection,
         "ground": s.ground_height(), "lost_threshold": s.lost_threshold, "degraded_fraction": s.degraded_fraction,
+        "saturation_limit": s.saturation_limit, "activity_limit": s.rules.activity_limit,
         "latency_compensation": s.latency_compensation,
         "motor_model": s.uses_motor_model,
         "rotor_aerodynamics": s.rotor_aerodynamics if s.controller == "mpc" else None,

@@ -4,6 +4,7 @@
                  [--airframe NAME|FILE.toml] [--tilt DEG] [--scheme radial|tangential] [--duration S]
                  [--plant ideal|realistic|FILE.toml] [--delay none|measured|SECONDS] [--fail-rotor N@T ...]
                  [--detection-delay S|never|detect] [--ground Z|none] [--lost-threshold M] [--no-observer]
+                 [--saturation-limit SHARE] [--activity-limit PER_S]
                  [--no-latency-compensation] [--motor-model auto|on|off] [--rotor-aerodynamics] [--period S]
                  [--sensor-noise SIGMA] [--quiet] [--overwrite] --out DIR
 
@@ -97,6 +98,12 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                         "telemetry), with a controller ready for every single loss")
     p.add_argument("--lost-threshold", type=float, default=1.0,
                    help="position error [m] above which the run counts as tracking_lost (default 1)")
+    p.add_argument("--saturation-limit", type=float, default=None, metavar="SHARE",
+                   help="share of the run with a working rotor at a speed limit above which a completed run is "
+                        "degraded (default 0.75)")
+    p.add_argument("--activity-limit", type=float, default=None, metavar="PER_S",
+                   help="RMS rate of the rotor speeds over omega_max [1/s] above which a completed run is degraded, "
+                        "a limit cycle (default: 0.25 / the airframe's motor time constant, 5 without one)")
     add_run_options(p)
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=run)
@@ -114,6 +121,8 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
     kw: dict[str, Any] = {}
     if args.period is not None:
         kw["mpc_period" if args.controller == "mpc" else "lqr_period"] = args.period
+    if args.saturation_limit is not None:
+        kw["saturation_limit"] = args.saturation_limit
     detect = str(args.detection_delay).strip().lower()
     detection = None if detect in ("never", "detect") else \
         positive("--detection-delay [s]", _number(args.detection_delay, "--detection-delay"), allow_zero=True)
@@ -129,7 +138,8 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
                             sensor_noise=args.sensor_noise, authority_threshold=args.authority_threshold,
                             plant=args.plant, delay=args.delay, failures=failures,
                             ground=parse_ground(args.ground, "default"), lost_threshold=args.lost_threshold,
-                            failure_detection="detect" if detect == "detect" else "oracle", **kw)
+                            failure_detection="detect" if detect == "detect" else "oracle",
+                            activity_limit=args.activity_limit, **kw)
 
 
 def _number(text: Any, option: str) -> float:
