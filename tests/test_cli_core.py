@@ -33,6 +33,23 @@ def test_info_tilted_and_from_file(capsys, tmp_path):
     assert "rank 4" in capsys.readouterr().out
 
 
+def test_info_gives_thrust_to_weight_and_loss_tolerance_and_warns_on_wrong_units(capsys, tmp_path):
+    """Issue 21, item 6: a vehicle given in grams (or max_rpm in rad/s) used to print only a verdict, exit 0."""
+    assert main(["info"]) == 0
+    out = capsys.readouterr()
+    assert "thrust-to-weight: 2.23" in out.out and "survived (a static hover strictly inside the limits remains): 0/6" \
+        in out.out and out.err == ""
+    assert main(["info", "--tilt", "20", "--scheme", "radial", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["single_losses_survived"] == [1, 2, 3, 4, 5, 6] and d["warnings"] == []
+    grams = save_airframe(airframes.default().replace(mass=2543.0, name="grams"), tmp_path / "grams.toml")
+    assert main(["info", "--airframe", str(grams)]) == 0
+    err = capsys.readouterr().err
+    assert "mrctrl: warning: the rotors lift only 0.00223 x the weight" in err and "grams" in err
+    assert main(["info", "--tilt", "0.35", "--scheme", "radial"]) == 0
+    assert "the tilt is 0.35 deg: tilts are in degrees" in capsys.readouterr().err
+
+
 def test_info_bad_preset_is_a_clear_error(capsys):
     assert main(["info", "--airframe", "hexa_y"]) == 2
     assert "unknown airframe preset 'hexa_y'" in capsys.readouterr().err

@@ -1,4 +1,5 @@
-"""``mrctrl info``: an airframe, its movement matrix, the core's capability (rank, verdict) and its hover rpm.
+"""``mrctrl info``: an airframe, its movement matrix, the core's capability (rank, verdict, thrust-to-weight,
+single rotor losses survived) and its hover rpm, with a warning where a value looks like a wrong unit.
 
     mrctrl info [--airframe NAME|FILE.toml] [--tilt DEG] [--scheme radial|tangential] [--authority-threshold F]
                 [--json]
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from typing import TYPE_CHECKING, Any
 
 from ..errors import MrctrlError
@@ -61,7 +63,26 @@ def info_dict(af: Airframe, authority_threshold: float | None = None) -> dict[st
     except MrctrlError as exc:
         d["hover_rpm"] = None
         d["hover_error"] = str(exc)
+    _, hi = af.rotor_limits()
+    d["thrust_to_weight"] = float(af.movement_matrix()[2] @ hi) / af.weight  # every rotor at full speed
+    losses = cap.rotor_failures
+    d["single_losses_survived"] = [f.rotor for f in losses if f.hover_possible]
+    d["single_loss_statuses"] = [f.status.value for f in losses]
+    d["warnings"] = unit_warnings(af, d["thrust_to_weight"])
     return d
+
+
+def unit_warnings(af: Airframe, thrust_to_weight: float) -> list[str]:
+    """Values that look like wrong units: a vehicle that cannot lift itself (mass in grams? ``max_rpm`` in
+    rad/s?) and a tilt below 1 degree that is not zero (radians given as degrees?)."""
+    out = []
+    if thrust_to_weight < 1.0:
+        out.append(f"the rotors lift only {thrust_to_weight:.3g} x the weight at full speed ({af.mass:g} kg, "
+                   f"{af.max_rpm:.0f} rpm): is the mass in grams, or max_rpm in rad/s?")
+    tilt = af.tilt_deg
+    if tilt is not None and 0.0 < abs(tilt) < 1.0:
+        out.append(f"the tilt is {tilt:g} deg: tilts are in degrees (0.35 rad is 20 deg)")
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -78,7 +99,14 @@ def run(args: argparse.Namespace) -> int:
     print(np.array2string(np.array(d["movement_matrix"]), precision=4, max_line_width=140))
     print(f"rank {d['rank']}, singular values {np.array(d['singular_values']).round(9).tolist()}")
     print(f"actuation: {d['actuation_reason']}")
+    print(f"thrust-to-weight: {d['thrust_to_weight']:.3g} (F_z with every rotor at full speed, over the weight)")
+    survived = d["single_losses_survived"]
+    print(f"single rotor losses survived (a static hover strictly inside the limits remains): "
+          f"{len(survived)}/{af.n_rotors}" + (f", motors {survived}" if survived else "") +
+          f"; after the loss of motor 1..{af.n_rotors}: {', '.join(d['single_loss_statuses'])}")
     print("hover rpm:", np.round(d["hover_rpm"], 2).tolist() if d["hover_rpm"] else d["hover_error"])
+    for w in d["warnings"]:
+        print(f"mrctrl: warning: {w}", file=sys.stderr)
     return 0
 
 
