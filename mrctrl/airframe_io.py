@@ -39,7 +39,7 @@ import tomli_w
 
 from .airframe import Airframe, Rotor, airframe_from_layout, is_real_number
 from .conventions import rad_s_to_rpm, rpm_to_rad_s
-from .errors import AirframeError
+from .errors import AirframeError, did_you_mean
 from .geometry import Layout
 from .propulsion import MotorDynamics, RotorAerodynamics
 from .tomlfile import read_toml
@@ -94,8 +94,9 @@ def airframe_from_dict(data: dict[str, Any], source: str = "airframe") -> Airfra
     structural = {"layout", "rotors", "schema", *_TABLES}
     unknown = set(data) - _SCALAR_KEYS - _RPM_KEYS - structural
     if unknown:
-        raise AirframeError(f"{source}: unknown key(s) {sorted(unknown)}; allowed: "
-                            f"{sorted(_SCALAR_KEYS | _RPM_KEYS | structural)}")
+        allowed = sorted(_SCALAR_KEYS | _RPM_KEYS | structural)
+        raise AirframeError(f"{source}: unknown key(s) {sorted(unknown)}{did_you_mean(sorted(unknown)[0], allowed)}; "
+                            f"allowed: {allowed}")
     if "schema" in data and (type(data["schema"]) is not int or data["schema"] != AIRFRAME_SCHEMA):
         raise AirframeError(f"{source}: schema must be {AIRFRAME_SCHEMA} (the airframe file format this mrctrl "
                             f"reads), got {data['schema']!r}")

@@ -56,7 +56,7 @@ import numpy as np
 
 from .airframe import Airframe, airframe_from_layout
 from .conventions import CCW, CW, GRAVITY, rpm_to_rad_s
-from .errors import UnknownPresetError
+from .errors import UnknownPresetError, did_you_mean
 from .geometry import Layout
 from .propulsion import MotorDynamics, RotorAerodynamics
 
@@ -240,7 +240,8 @@ def get(name: str, **kw: Any) -> Airframe:
     """A preset by name (``tilt_deg``, ``scheme``, ... passed on); a clear error lists the known names."""
     key = name.replace("-", "_").lower()
     if key not in PRESETS:
-        raise UnknownPresetError(f"unknown airframe preset {name!r}; known presets: {', '.join(PRESETS)}")
+        raise UnknownPresetError(f"unknown airframe preset {name!r}{did_you_mean(name, PRESETS)}; known presets: "
+                                 f"{', '.join(PRESETS)}")
     return PRESETS[key](**kw)
 
 

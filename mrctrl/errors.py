@@ -33,3 +33,13 @@ class ResultError(MrctrlError, RuntimeError):
 
 class SolverError(ResultError):
     """A numerical solver failed and the caller asked for an exception instead of a fallback."""
+
+
+def did_you_mean(value: object, choices: object) -> str:
+    """``" (did you mean 'x'?)"`` for the choice closest to ``value`` (difflib, cutoff 0.6), or ``""``: the hint
+    that the one-line errors of a typo carry."""
+    import difflib
+
+    names = [str(c) for c in choices]  # type: ignore[attr-defined]
+    match = difflib.get_close_matches(str(value), names, n=1, cutoff=0.6)
+    return f" (did you mean {match[0]!r}?)" if match and match[0] != str(value) else ""

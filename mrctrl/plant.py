@@ -60,7 +60,7 @@ import numpy as np
 
 from .airframe import Airframe
 from .conventions import GRAVITY, N_QUATERNION_STATES, quaternion_to_rotation
-from .errors import InputError
+from .errors import InputError, did_you_mean
 from .geometry import movement_matrix_from_geometry
 from .propulsion import MotorDynamics, RotorAerodynamics
 from .propulsion import checked_number as _number
@@ -301,7 +301,8 @@ def plant_from_dict(data: dict[str, Any], source: str = "plant") -> PlantModel:
         raise InputError(f"{source}: expected a table, got {type(data).__name__}")
     unknown = sorted(set(data) - _PLANT_KEYS)
     if unknown:
-        raise InputError(f"{source}: unknown key(s) {unknown}; allowed: {sorted(_PLANT_KEYS)}")
+        raise InputError(f"{source}: unknown key(s) {unknown}{did_you_mean(unknown[0], _PLANT_KEYS)}; allowed: "
+                         f"{sorted(_PLANT_KEYS)}")
     if "schema" in data and (type(data["schema"]) is not int or data["schema"] != PLANT_SCHEMA):
         raise InputError(f"{source}: schema must be {PLANT_SCHEMA} (the plant file format this mrctrl reads), "
                          f"got {data['schema']!r}")
@@ -317,7 +318,8 @@ def plant_from_dict(data: dict[str, Any], source: str = "plant") -> PlantModel:
         allowed = {f.name for f in dataclasses.fields(cls)}
         bad = sorted(set(table) - allowed)
         if bad:
-            raise InputError(f"{source}: unknown key(s) {bad} in [{part}]; allowed: {sorted(allowed)}")
+            raise InputError(f"{source}: unknown key(s) {bad} in [{part}]{did_you_mean(bad[0], allowed)}; allowed: "
+                             f"{sorted(allowed)}")
         try:
             parts[part] = cls(**table)
         except InputError as exc:
@@ -365,7 +367,8 @@ def get_plant(spec: str | PlantModel | None) -> PlantModel:
         return PLANTS[spec]
     if spec.endswith(".toml") or Path(spec).is_file():
         return load_plant(spec)
-    raise InputError(f"unknown plant {spec!r}; known: {', '.join(PLANTS)} or a plant .toml file")
+    raise InputError(f"unknown plant {spec!r}{did_you_mean(spec, PLANTS)}; known: {', '.join(PLANTS)} or a plant .toml "
+                     "file")
 
 
 # ---------------------------------------------------------------------------------------------- delay, failures
@@ -482,7 +485,8 @@ def parse_fail_rotor(spec: str, n_rotors: int | None = None, detection_delay: fl
         raise InputError(f"--fail-rotor {spec!r}: the time must be a number of seconds") from exc
     mode = (m.group(3) or "off").lower()
     if mode not in FAILURE_MODES:
-        raise InputError(f"--fail-rotor {spec!r}: the mode must be one of {', '.join(FAILURE_MODES)}, got {mode!r}")
+        raise InputError(f"--fail-rotor {spec!r}: the mode must be one of {', '.join(FAILURE_MODES)}, got {mode!r}"
+                         f"{did_you_mean(mode, FAILURE_MODES)}")
     extra: dict[str, Any] = {}
     if mode == "efficiency":
         if m.group(4) is None:

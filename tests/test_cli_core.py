@@ -120,3 +120,32 @@ def test_an_out_folder_that_cannot_be_written_is_refused_before_any_work(argv, t
     assert main([*argv, "--out", str(blocker / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "which is a file" in err[0] and str(blocker) in err[0]
+
+
+@pytest.mark.parametrize(("argv", "hint"), [
+    (["trak"], "(did you mean 'track'?)"),
+    (["track", "--trajectory", "hover", "--controller", "mcp", "--out", "x"], "(did you mean 'mpc'?)"),
+    (["track", "--trajectory", "hover", "--detction-delay", "1", "--out", "x"], "(did you mean '--detection-delay'?)"),
+])
+def test_a_mistyped_choice_or_option_gets_a_did_you_mean(argv, hint, capsys):
+    """Issue 21, item 8: the one-line usage errors name the closest choice (difflib)."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2 and hint in capsys.readouterr().err
+
+
+def test_mistyped_presets_keys_and_plants_get_a_did_you_mean(capsys, tmp_path):
+    from controllers.campaign import load_spec
+    from mrctrl.errors import InputError, did_you_mean
+    from mrctrl.plant import get_plant, parse_fail_rotor
+
+    assert main(["info", "--airframe", "hexa_xx"]) == 2
+    assert "unknown airframe preset 'hexa_xx' (did you mean 'hexa_x'?)" in capsys.readouterr().err
+    with pytest.raises(InputError, match=r"unknown plant 'realstic' \(did you mean 'realistic'\?\)"):
+        get_plant("realstic")
+    with pytest.raises(InputError, match=r"\(did you mean 'coast'\?\)"):
+        parse_fail_rotor("1@2:cost")
+    (tmp_path / "s.toml").write_text('seeds = 1\ncontrolers = ["lqr"]\n')
+    with pytest.raises(InputError, match=r"unknown key\(s\) \['controlers'\] \(did you mean 'controllers'\?\)"):
+        load_spec(tmp_path / "s.toml")
+    assert did_you_mean("zzz", ["mpc", "lqr"]) == ""  # nothing close: no hint

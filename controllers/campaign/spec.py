@@ -55,7 +55,7 @@ from typing import Any
 
 from mrctrl.airframe import Airframe
 from mrctrl.airframe_io import airframe_to_dict, resolve_airframe
-from mrctrl.errors import InputError, MrctrlError
+from mrctrl.errors import InputError, MrctrlError, did_you_mean
 from mrctrl.plant import PLANTS, PlantModel, get_plant, parse_delay, parse_fail_rotor
 from mrctrl.references import ALIASES
 from mrctrl.results import json_safe
@@ -364,7 +364,8 @@ def _seeds(source: str, value: Any) -> tuple[int, ...]:
 def _controller(source: str, entry: str, value: Any) -> str:
     text = _string(source, entry, value).lower()
     if text not in CONTROLLER_NAMES:
-        raise _error(source, entry, f"unknown controller {value!r}; choose from {', '.join(CONTROLLER_NAMES)}")
+        raise _error(source, entry, f"unknown controller {value!r}{did_you_mean(text, CONTROLLER_NAMES)}; choose "
+                                    f"from {', '.join(CONTROLLER_NAMES)}")
     return "mpc:fast" if text == "mpc" else text
 
 
@@ -372,7 +373,8 @@ def _trajectory(source: str, entry: str, value: Any) -> str:
     text = _string(source, entry, value)
     text = ALIASES.get(text, text)
     if text not in TRAJECTORIES:
-        raise _error(source, entry, f"unknown trajectory {value!r}; choose from {', '.join(TRAJECTORIES)}")
+        raise _error(source, entry, f"unknown trajectory {value!r}{did_you_mean(text, TRAJECTORIES)}; choose from "
+                                    f"{', '.join(TRAJECTORIES)}")
     return text
 
 
@@ -430,7 +432,8 @@ def _airframe(source: str, i: int, value: Any, base: Path) -> AirframeEntry:
         raise _error(source, entry, f"must be a table (preset = ... or file = ...), got {value!r}")
     unknown = sorted(set(value) - set(AIRFRAME_KEYS))
     if unknown:
-        raise _error(source, entry, f"unknown key(s) {unknown}; allowed: {', '.join(AIRFRAME_KEYS)}")
+        raise _error(source, entry, f"unknown key(s) {unknown}{did_you_mean(unknown[0], AIRFRAME_KEYS)}; allowed: "
+                                    f"{', '.join(AIRFRAME_KEYS)}")
     if "preset" in value and "file" in value:
         raise _error(source, entry, "give preset or file, not both")
     preset = _string(source, f"{entry}.preset", value["preset"]) if "preset" in value else None
@@ -474,7 +477,8 @@ def _exclude(source: str, value: Any, axis_values: dict[str, tuple[Any, ...]],
             raise _error(source, entry, f"must be a non-empty table of axis = value(s), got {table!r}")
         unknown = sorted(set(table) - set(AXES))
         if unknown:
-            raise _error(source, entry, f"unknown axis(es) {unknown}; axes: {', '.join(AXES)}")
+            raise _error(source, entry, f"unknown axis(es) {unknown}{did_you_mean(unknown[0], AXES)}; axes: "
+                                        f"{', '.join(AXES)}")
         items = []
         for axis in AXES:
             if axis not in table:
@@ -497,7 +501,8 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
         raise InputError(f"{source}: a campaign spec is a table of keys, got {type(data).__name__}")
     unknown = sorted(set(data) - set(SPEC_KEYS))
     if unknown:
-        raise InputError(f"{source}: unknown key(s) {unknown}; allowed: {', '.join(SPEC_KEYS)}")
+        raise InputError(f"{source}: unknown key(s) {unknown}{did_you_mean(unknown[0], SPEC_KEYS)}; allowed: "
+                         f"{', '.join(SPEC_KEYS)}")
     if "seeds" not in data:
         raise _error(source, "seeds", "missing: give a count (seeds = 10) or a list (seeds = [1, 5, 9])")
     name = _string(source, "name", data["name"]) if "name" in data else (default_name or "campaign")

@@ -18,21 +18,44 @@ This package sits on top of the three packages: it is the only place that import
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
-from ..errors import MrctrlError
+from ..errors import MrctrlError, did_you_mean
 from . import allocate, campaign, design, export, import_px4, info, paper, report, simulate, track
 
 COMMANDS = (info, simulate, paper, report, allocate, track, campaign, design, export, import_px4)
 """The command modules, in the order of ``mrctrl --help``."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a "did you mean" hint on a mistyped choice or option (:func:`mrctrl.errors.did_you_mean`)."""
+
+    def error(self, message: str) -> NoReturn:  # type: ignore[override]
+        m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if m:
+            message += did_you_mean(m.group(1), re.findall(r"'([^']*)'", m.group(2)))
+        m = re.search(r"unrecognized arguments: (.*)", message)
+        if m:
+            options = set(self._option_string_actions)
+            for action in self._actions:
+                for sub in getattr(action, "choices", None) or {}:
+                    parser = action.choices[sub] if isinstance(action.choices, dict) else None
+                    if isinstance(parser, argparse.ArgumentParser):
+                        options |= set(parser._option_string_actions)
+            hints = [did_you_mean(tok.split("=")[0], sorted(options)) for tok in m.group(1).split()
+                     if tok.startswith("--")]
+            message += "".join(h for h in hints if h)
+        super().error(message)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of ``mrctrl`` with every sub-command registered."""
     from ..version import mrctrl_version
 
-    parser = argparse.ArgumentParser(prog="mrctrl", description="Multirotor modelling, analysis and control.")
+    parser = _Parser(prog="mrctrl", description="Multirotor modelling, analysis and control.")
     parser.add_argument("--version", action="version", version=f"mrctrl {mrctrl_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     for module in COMMANDS:
