@@ -165,3 +165,36 @@ def test_latency_compensation_helps_every_controller_on_a_laggy_plant():
             rmse[on] = res.metrics.position_rmse if res.metrics.outcome == "completed" else math.inf
         print(controller, rmse)
         assert rmse[True] < rmse[False], (controller, rmse)
+
+
+def test_the_readme_heavy_lag_claims():
+    """README, "When the plant is not the controller's model": on heavy_lag.toml (its plant block) SE(3) without
+    the predictor crashes at about 2 s with and without the rotor failure (issue 21, item 5: the latency, not the
+    loss, takes it down), and with the predictor it holds the loss within a few centimetres."""
+    import re
+    from pathlib import Path
+
+    from controllers.tracking import run_scenario
+    from mrctrl.plant import load_plant, parse_fail_rotor
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = re.search(r"```toml\n(# heavy_lag\.toml\n.*?)```", readme, flags=re.S).group(1)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "heavy_lag.toml"
+        path.write_text(block)
+        plant = load_plant(path)
+
+    def fly(failure, compensate, seed=0):
+        return run_scenario(TrackingScenario(trajectory="hover", duration=4.0, controller="se3", plant=plant, seed=seed,
+                                             latency_compensation=compensate,
+                                             failures=(parse_fail_rotor("1@2"),) if failure else ())).metrics
+    for seed in (0, 1, 2):
+        m = fly(False, False, seed)
+        assert m.outcome == "crashed" and 1.7 < m.duration < 2.3, (seed, m.outcome_reason)
+    with_loss = fly(True, False)
+    assert with_loss.outcome == "crashed" and 1.9 < with_loss.duration < 2.3
+    held = fly(True, True)
+    assert held.outcome == "completed" and held.position_rmse < 0.05
+    assert 0.3 < held.saturation_fraction < 0.6
