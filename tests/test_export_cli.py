@@ -50,6 +50,14 @@ def test_import_options_override_and_files_are_not_clobbered(tmp_path, capsys):
     assert af.inertia[2][2] == 0.08 and tuple(af.body_drag) == (0.3, 0.3, 0.4)
     assert main(["import", "px4", str(params), "--out", str(toml)]) == 2
     assert "exists; pass --overwrite" in capsys.readouterr().err
+    # issue 21, item 7: the options that change the vehicle say what they changed, and name it after its file
+    renamed = tmp_path / "heavier.toml"
+    assert main(["import", "px4", str(params), "--mass", "3.0", "--max-rpm", "6000", "--out", str(renamed)]) == 0
+    line = capsys.readouterr().out
+    assert "--max-rpm 6000 sets b = CT / omega_max^2 = " in line and "thrust-to-weight" in line
+    assert load_airframe(renamed).name == "heavier"
+    assert main(["import", "px4", str(params), "--overwrite", "--out", str(renamed)]) == 0
+    assert "sets b" not in capsys.readouterr().out and load_airframe(renamed).name != "heavier"
 
 
 @pytest.mark.parametrize(("args", "message"), [

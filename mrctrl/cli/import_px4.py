@@ -68,11 +68,21 @@ def run_px4(args: argparse.Namespace) -> int:
     inertia = _floats(args.inertia, "--inertia", (3, 9))
     if inertia is not None and len(inertia) == 9:
         inertia = [inertia[0:3], inertia[3:6], inertia[6:9]]
+    overridden = args.mass is not None or args.max_rpm is not None
+    # a vehicle changed by the options is a new airframe: it is named after its file, not after the one exported
+    name = args.name if args.name is not None else (out.stem if overridden else None)
     af = airframe_from_px4(args.params, mass=args.mass, inertia=inertia, max_rpm=args.max_rpm,
                            min_rpm=args.min_rpm, rotor_inertia=args.rotor_inertia,
-                           body_drag=_floats(args.body_drag, "--body-drag", (3,)), name=args.name)
+                           body_drag=_floats(args.body_drag, "--body-drag", (3,)), name=name)
     path = save_airframe(af, out)
     cap = capability(af)
+    notes = []
+    if args.max_rpm is not None:
+        notes.append(f"--max-rpm {args.max_rpm:g} sets b = CT / omega_max^2 = {af.thrust_coefficient:.4g} N s^2 and "
+                     f"d = |KM| b = {af.drag_coefficient:.4g} N m s^2 (the thrust at full speed stays CT)")
+    if overridden:
+        ttw = float(af.movement_matrix()[2] @ af.rotor_limits()[1]) / af.weight
+        notes.append(f"thrust-to-weight {ttw:.3g} with {af.mass:.4g} kg")
     print(f"wrote {path}: {af.name}, {af.n_rotors} rotors, {af.mass:.4g} kg, 0..{af.max_rpm:.0f} rpm; "
-          f"{cap.explain()}")
+          f"{cap.explain()}" + "".join(f"; {n}" for n in notes))
     return 0
