@@ -8,7 +8,8 @@ gusts x seeds), minus the combinations an ``[[exclude]]`` table names. Keys (unk
     name = "gusts"                 # optional label (default: the spec file's name)
     duration = 4.0                 # s, simulated time of every run (default: each trajectory's own)
     seeds = 3                      # a count (seeds 0, 1, 2) or a list of distinct integers >= 0, e.g. [1, 5, 9]
-    trajectories = ["figure8"]     # hover, step, circle, figure8, lateral (default ["figure8"])
+    trajectories = ["figure8"]     # hover, step, circle, figure8, lateral or a reference .csv file (relative to
+                                   #   the spec file; mrctrl.tabulated) (default ["figure8"])
     gusts = ["dryden:moderate"]    # wind specs of `mrctrl track --gust` (default ["none"])
     controllers = ["mpc", "lqr"]   # mpc (= mpc:fast), mpc:SOLVER (fast, rti, ipopt, sqp, fatrop), lqr, se3
     plants = ["ideal"]             # ideal, realistic or a plant .toml file (relative to the spec file)
@@ -59,6 +60,7 @@ from mrctrl.errors import InputError, MrctrlError, did_you_mean
 from mrctrl.plant import PLANTS, PlantModel, get_plant, parse_delay, parse_fail_rotor
 from mrctrl.references import ALIASES
 from mrctrl.results import json_safe
+from mrctrl.tabulated import load_reference_csv
 from mrctrl.tomlfile import read_toml
 from mrctrl.wind import parse_wind_spec
 
@@ -251,8 +253,13 @@ class CampaignSpec:
             identity["detection"] = self.detection
         key = "run-" + sha256(identity)[:16]
         params = {**identity, "airframe_sha256": af.digest, "plant_sha256": plant.digest}
+        trajectory = axes["trajectory"]
+        if trajectory.lower().endswith(".csv"):  # a reference file: its content is part of what the run depends on
+            path = self.base_dir / trajectory
+            params["trajectory_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+            trajectory = str(path)
         ctrl, _, solver = axes["controller"].partition(":")
-        scenario = TrackingScenario(trajectory=axes["trajectory"], gust=axes["gust"], seed=axes["seed"],
+        scenario = TrackingScenario(trajectory=trajectory, gust=axes["gust"], seed=axes["seed"],
                                     controller=ctrl, solver=solver or "fast", airframe=af.airframe,
                                     duration=self.duration, observer=self.observer, plant=plant.plant,
                                     delay=axes["delay"], lost_threshold=self.lost_threshold,
@@ -369,9 +376,15 @@ def _controller(source: str, entry: str, value: Any) -> str:
     return "mpc:fast" if text == "mpc" else text
 
 
-def _trajectory(source: str, entry: str, value: Any) -> str:
+def _trajectory(source: str, entry: str, value: Any, base: Path | None = None) -> str:
     text = _string(source, entry, value)
     text = ALIASES.get(text, text)
+    if text.lower().endswith(".csv") and base is not None:  # a reference file, relative to the spec's folder
+        try:
+            load_reference_csv(base / text)
+        except MrctrlError as exc:
+            raise _error(source, entry, str(exc)) from exc
+        return text
     if text not in TRAJECTORIES:
         raise _error(source, entry, f"unknown trajectory {value!r}{did_you_mean(text, TRAJECTORIES)}; choose from "
                                     f"{', '.join(TRAJECTORIES)}")
@@ -528,7 +541,7 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
         _unique(source, key, values)
         return tuple(values)
 
-    trajectories = each("trajectories", ["figure8"], _trajectory)
+    trajectories = each("trajectories", ["figure8"], lambda s, e, v: _trajectory(s, e, v, base))
     gusts = each("gusts", ["none"], _gust)
     controllers = each("controllers", ["mpc"], _controller)
     delays = each("delays", ["none"], _delay)
@@ -562,7 +575,7 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
     normalise = {"airframe": same, "plant": same, "seed": same, "gust": lambda e, v: _string(source, e, v),
                  "delay": lambda e, v: _delay(source, e, v), "failure": lambda e, v: _failure(source, e, v),
                  "controller": lambda e, v: _controller(source, e, v),
-                 "trajectory": lambda e, v: _trajectory(source, e, v)}
+                 "trajectory": lambda e, v: _trajectory(source, e, v, base)}
     exclude = _exclude(source, data.get("exclude", []), axis_values, normalise)
     spec = CampaignSpec(name=name, seeds=seeds, airframes=afs, plants=plants, delays=delays, failures=failures,
                         detection=detection, detection_delay=float(detection_delay), controllers=controllers,

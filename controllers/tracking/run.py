@@ -9,7 +9,9 @@ from typing import ClassVar
 
 import numpy as np
 
+from mrctrl.conventions import euler_state_to_quaternion_state
 from mrctrl.outcome import Outcome
+from mrctrl.references import reference_states
 from mrctrl.results import Result
 from mrctrl.simulation import SimulationResult, simulate
 
@@ -54,7 +56,9 @@ def run_scenario(scenario: TrackingScenario, progress: bool = False, loop: str =
     longer than its block: a block shorter than the control period proves there was no miss in it)."""
     reference = scenario.reference()
     controller = scenario.build_controller(reference)
-    sim = simulate(scenario.airframe, scenario.simulated_duration(), x0=reference.initial_state(),
+    start = getattr(reference, "initial_state", None)
+    x0 = start() if callable(start) else euler_state_to_quaternion_state(reference_states(reference, [0.0])[0][0])
+    sim = simulate(scenario.airframe, scenario.simulated_duration(), x0=x0,
                    dt=scenario.plant_dt, controller=controller, wind=scenario.wind(), plant=scenario.effective_plant(),
                    delay=scenario.delay, failures=scenario.failures, ground=scenario.ground_height(),
                    seed=int(scenario.seed), progress=progress, loop=loop)

@@ -15,12 +15,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from mrctrl.airframe import Airframe
 from mrctrl.capability import check_authority_threshold
-from mrctrl.errors import InputError, MrctrlError
+from mrctrl.errors import InputError, MrctrlError, did_you_mean
 from mrctrl.outcome import SATURATION_LIMIT, OutcomeRules
 from mrctrl.plant import PlantModel, RotorFailureEvent, SensorModel, get_plant, parse_delay
 from mrctrl.references import REFERENCES, get_reference
+from mrctrl.tabulated import load_reference_csv
 from mrctrl.validation import finite, positive
 from mrctrl.wind import parse_wind_spec
 
@@ -51,7 +54,10 @@ class TrackingScenario:
     """One closed-loop run.
 
     Attributes
-        trajectory: a reference name of :mod:`mrctrl.references` (hover, step, circle, figure8, lateral).
+        trajectory: a reference name of :mod:`mrctrl.references` (hover, step, circle, figure8, lateral), a
+            reference CSV file (:func:`mrctrl.tabulated.load_reference_csv`: t, x, y, z[, yaw, velocities,
+            accelerations]) or any object with ``sample(t)`` (:mod:`mrctrl.references`' interface; a duration
+            is needed when it has no ``suggested_duration``).
         reference_options: keyword arguments of that reference, as (name, value) pairs.
         gust: wind spec of :func:`mrctrl.wind.parse_wind_spec` (``none``, ``steady:..``, ``1cos:..``,
             ``dryden:..``, joined by ``+``).
@@ -93,7 +99,7 @@ class TrackingScenario:
             events' ``detection_delay`` is then unused), with a controller ready for every single loss.
     """
 
-    trajectory: str = "figure8"
+    trajectory: Any = "figure8"
     reference_options: tuple[tuple[str, Any], ...] = ()
     gust: str = "none"
     seed: int = 0
@@ -124,8 +130,19 @@ class TrackingScenario:
     failure_detection: str = "oracle"
 
     def __post_init__(self) -> None:
-        if self.trajectory not in TRAJECTORIES and self.trajectory != "figure-eight":
-            raise InputError(f"TrackingScenario.trajectory must be one of {TRAJECTORIES}, got {self.trajectory!r}")
+        if isinstance(self.trajectory, str) and self.trajectory.lower().endswith(".csv"):
+            object.__setattr__(self, "_custom", load_reference_csv(self.trajectory))  # validated now
+        elif isinstance(self.trajectory, str):
+            if self.trajectory not in TRAJECTORIES and self.trajectory != "figure-eight":
+                raise InputError(f"TrackingScenario.trajectory must be one of {TRAJECTORIES} or a reference .csv file"
+                                 f"{did_you_mean(self.trajectory, TRAJECTORIES)}, got {self.trajectory!r}")
+        elif callable(getattr(self.trajectory, "sample", None)):
+            object.__setattr__(self, "_custom", self.trajectory)
+            if self.duration is None and getattr(self.trajectory, "suggested_duration", None) is None:
+                raise InputError("TrackingScenario: give a duration for a reference without suggested_duration")
+        else:
+            raise InputError(f"TrackingScenario.trajectory must be a reference name, a reference .csv file or an "
+                             f"object with sample(t), got {type(self.trajectory).__name__}")
         if self.controller not in CONTROLLERS:
             raise InputError(f"TrackingScenario.controller must be one of {CONTROLLERS}, got {self.controller!r}")
         if self.solver not in SOLVER_NAMES:
@@ -187,7 +204,17 @@ class TrackingScenario:
 
     def reference(self) -> Any:
         """The reference trajectory object."""
+        custom = getattr(self, "_custom", None)
+        if custom is not None:
+            return custom
         return get_reference(self.trajectory, **dict(self.reference_options))
+
+    @property
+    def trajectory_name(self) -> str:
+        """The reference's name: a built-in name, the CSV file, or the object's ``label`` (else its class)."""
+        if isinstance(self.trajectory, str):
+            return self.trajectory
+        return str(getattr(self.trajectory, "label", None) or type(self.trajectory).__name__)
 
     def wind(self) -> Any:
         """The wind field (seeded)."""
@@ -212,7 +239,7 @@ class TrackingScenario:
     def ground_height(self) -> float | None:
         """The ground plane's height in E [m] (the default: 1 m below the reference's start), or None."""
         if self.ground == "default":
-            return float(self.reference().at(0.0).position[2]) - 1.0
+            return float(np.asarray(self.reference().sample(np.array([0.0])).position)[0, 2]) - 1.0
         return self.ground  # type: ignore[return-value]
 
     def simulated_duration(self) -> float:
@@ -307,13 +334,13 @@ class TrackingScenario:
     def label(self) -> str:
         """A one-line description for plot titles."""
         solver = f" ({self.solver})" if self.controller == "mpc" else ""
-        return f"{self.controller}{solver}, {self.trajectory}, gust {self.gust}, seed {self.seed}"
+        return f"{self.controller}{solver}, {self.trajectory_name}, gust {self.gust}, seed {self.seed}"
 
 
 def scenario_dict(s: TrackingScenario) -> dict[str, Any]:
     """The scenario as JSON-friendly values (written into ``metrics.json``)."""
     return {
-        "trajectory": s.trajectory, "reference_options": dict(s.reference_options), "gust": s.gust, "seed": s.seed,
+        "trajectory": s.trajectory_name, "reference_options": dict(s.reference_options), "gust": s.gust, "seed": s.seed,
         "controller": s.controller, "solver": s.solver if s.controller == "mpc" else None,
         "airframe": s.airframe.name, "tilt_deg": s.airframe.tilt_deg,
         "scheme": None if s.airframe.layout is None else s.airframe.layout.scheme,

@@ -61,8 +61,9 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``track`` on an argparse sub-parser collection; returns the new parser."""
     p = subparsers.add_parser("track", help="closed-loop trajectory tracking under wind (NMPC, LQR or SE(3))",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--trajectory", required=True, choices=TRAJECTORIES + ("figure-eight",),
-                   help="reference trajectory")
+    p.add_argument("--trajectory", required=True, metavar="{" + ",".join(TRAJECTORIES) + "}|FILE.csv",
+                   help="reference trajectory: a built-in name, or a CSV file of t, x, y, z[, yaw, vx, vy, vz, ax, ay, "
+                        "az] (SI units, rad; mrctrl.tabulated)")
     p.add_argument("--gust", default="none",
                    help="wind spec, terms joined by '+': " + "; ".join(WIND_SPEC_FORMS) + " (default: none)")
     p.add_argument("--seed", type=int, default=0,
