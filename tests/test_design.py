@@ -549,3 +549,25 @@ def test_the_search_on_a_dask_cluster_gives_the_in_process_answer(vehicle, dask_
 def test_design_cli_refuses_negative_workers(tmp_path, capsys):
     assert main(["design", "--workers", "-1", "--cant", "10", "--out", str(tmp_path / "d"), "--quiet"]) == 2
     assert "--workers must be an integer >= 0" in capsys.readouterr().err
+
+
+def test_the_design_tables_are_plain_csv_with_their_units_in_the_manifest(tmp_path):
+    """Issue 21: pareto.csv opens with pandas.read_csv and csv.reader as it is (no comment lines)."""
+    import csv
+
+    import pandas as pd
+
+    out = tmp_path / "d"
+    assert main(["design", "--spins", "PPNNPN", "--cant-signs", "+-+-+-", "--cant", "10", "--refine", "none",
+                 "--no-sensitivity", "--no-figure", "--fly", "none", "--quiet", "--out", str(out)]) == 0
+    for name in ("pareto.csv", "classes.csv"):
+        df = pd.read_csv(out / name)
+        with open(out / name, newline="") as fh:
+            rows = list(csv.reader(fh))
+        assert list(df.columns) == rows[0] and len(df) == len(rows) - 1 >= 1
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["csv"]["units"]["cant_deg"] == "deg" and "flight_verified_losses" in manifest["csv"]["columns"]
+    assert read_csv(out / "pareto.csv")[0]["id"] == "1"
+    (out / "other.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(InputError, match="not a mrctrl.design/1 design table"):
+        read_csv(out / "other.csv")

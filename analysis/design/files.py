@@ -5,14 +5,16 @@
 file                content
 =================== ======================================================================================
 ``pareto.csv``      one row per design on the final Pareto front (discrete and refined): spins, cant signs
-                    and angles, dihedrals, every objective, the verdict; ``#`` comment lines first (schema,
-                    mrctrl version, units)
+                    and angles, dihedrals, every objective, the verdict, the flight-verified losses; a plain
+                    CSV (``pandas.read_csv`` and ``csv.reader`` read it as it is), its schema and the
+                    columns' units in ``manifest.json`` (``csv``)
 ``classes.csv``     one row per symmetry class of the discrete space (every design searched), same columns
 ``pareto.png``      lateral authority against single rotor losses survived and against hover power
 ``designs/*.toml``  each Pareto design as an airframe file (``[layout]`` when the paper's parametrisation
                     expresses it, else ``[[rotors]]``) that every command loads (``--airframe FILE``)
 ``report.md``       the verdict of each design and why it wins, the space, refinement, sensitivity
-``manifest.json``   schema, mrctrl version, the options, the files with their SHA-256
+``manifest.json``   schema, mrctrl version, the options, the CSV columns with their units, the flights, the files
+                    with their SHA-256
 =================== ======================================================================================
 
 Every file is written atomically (a temporary file in the folder, then ``os.replace``); the folder is checked
@@ -154,13 +156,20 @@ def _row(i: int | str, e: DesignEvaluation, file: str, chosen: bool, equivalent_
     }
 
 
-def csv_text(rows: Sequence[dict[str, str]], what: str) -> str:
-    """The CSV text with its ``#`` header (schema, version, units)."""
+CSV_UNITS: dict[str, str] = {
+    "max_tilt_deg": "deg", "cant_deg": "deg", "dihedral_deg": "deg", "lateral_authority": "fraction of the weight",
+    "lateral_force_N": "N", "failure_torque_margin_Nm": "N m", "failure_margins_Nm": "N m",
+    "hover_power": "sum omega^3 / ideal flat", "hover_effort": "sum omega^2 / ideal flat", "hover_rpm": "rpm",
+    "zero_moment_volume_N3": "N^3", "thrust_to_weight": "1", "survived_motors": "motor numbers (ring order, 1-based)",
+    "flight_verified_motors": "motor numbers (ring order, 1-based)", "flight_verified_losses": "verified/certified",
+}
+"""The units of the CSV columns that have one (written into ``manifest.json``; lists are ``;``-separated)."""
+
+
+def csv_text(rows: Sequence[dict[str, str]], what: str = "") -> str:
+    """The CSV text: a header row of :data:`CSV_COLUMNS` and the rows (no comment lines: any CSV reader reads it;
+    the schema and units are in the manifest)."""
     buf = io.StringIO()
-    buf.write(f"# {SCHEMA} {what}; mrctrl {mrctrl_version()}\n")
-    buf.write("# lateral_authority: fraction of the weight; hover_power: sum omega^3 / ideal flat; hover_effort: "
-              "sum omega^2 / ideal flat; angles deg; margins N m; volume N^3; lists ';'-separated; rotors in the "
-              "design's order (ring order, 1-based)\n")
     w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
     w.writeheader()
     w.writerows(rows)
@@ -168,13 +177,24 @@ def csv_text(rows: Sequence[dict[str, str]], what: str) -> str:
 
 
 def read_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
-    """Rows of a ``pareto.csv`` / ``classes.csv`` (the ``#`` lines skipped); InputError on another schema."""
-    text = Path(path).read_text()
-    header = [line for line in text.splitlines() if line.startswith("#")]
-    if not header or SCHEMA not in header[0]:
-        raise InputError(f"{path}: not an {SCHEMA} file (first line {header[0] if header else ''!r})")
-    body = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
-    return list(csv.DictReader(io.StringIO(body)))
+    """Rows of a ``pareto.csv`` / ``classes.csv``; InputError when its header is not this schema's columns (or
+    the folder's manifest names another schema). Files of the earlier form, with ``#`` lines first, still read."""
+    p = Path(path)
+    manifest = p.parent / MANIFEST_NAME
+    if manifest.is_file():
+        try:
+            schema = json.loads(manifest.read_text()).get("schema")
+        except (OSError, ValueError, AttributeError):
+            schema = None
+        if schema not in (None, SCHEMA):
+            raise InputError(f"{path}: its folder's manifest is schema {schema!r}, not {SCHEMA}")
+    body = "\n".join(line for line in p.read_text().splitlines() if not line.startswith("#"))
+    rows = list(csv.DictReader(io.StringIO(body)))
+    header = next(csv.reader(io.StringIO(body)), [])
+    missing = [c for c in ("id", "label", "verdict", "losses_survived") if c not in header]
+    if missing:
+        raise InputError(f"{path}: not a {SCHEMA} design table (no column(s) {missing})")
+    return rows
 
 
 def design_toml(e: DesignEvaluation, name: str) -> str:
@@ -260,6 +280,8 @@ def write_study(study: DesignStudy, out_dir: str | os.PathLike[str], *, figure: 
                    "refined": len(study.refined), "capabilities": study.search.n_capabilities,
                    "failure_studies": study.search.n_failure_studies},
         "elapsed_s": study.elapsed_s, "flights": [{"design": k, **v} for k, v in study.flights],
+        "csv": {"columns": list(CSV_COLUMNS), "units": CSV_UNITS, "lists": "';'-separated",
+                "rotors": "the design's order (ring order, 1-based)"},
         "files": {rel: hashlib.sha256(p.read_bytes()).hexdigest() for rel, p in sorted(files.items())},
     }
     mpath = write_atomic(out / MANIFEST_NAME, json.dumps(json_safe(manifest), indent=2, allow_nan=False) + "\n")
