@@ -22,7 +22,9 @@ re-simulated -- and write ``report.md``, ``summary.json`` and figures.
   with its command.
 * :func:`write_campaign_report` (folder) -> :class:`CampaignReport`: the report folder, written in one piece
   (:class:`mrctrl.output.RunFolder`). ``summary.json`` is a versioned document (``{"schema": 1, "kind":
-  "mrctrl-campaign-report", "mrctrl_version", "campaign", "group_by", "groups": [...], "worst": [...],
+  "mrctrl-campaign-report", "mrctrl_version", "campaign", "group_by", "groups": [...], "comparisons": [...]
+  (:func:`analysis.comparison.cell_comparisons`: paired tests over the seeds, a recommendation per cell),
+  "worst": [...],
   "errors": [...]}``) holding every number ``report.md`` shows.
 """
 
@@ -39,6 +41,8 @@ import numpy as np
 from mrctrl.errors import InputError
 from mrctrl.output import RunFolder, document, save_figure, write_json, write_text
 from mrctrl.statistics import ecdf, percentile, wilson_interval
+
+from .comparison import cell_comparisons, comparison_markdown
 
 TABLE_KIND, TABLE_SCHEMA = "mrctrl-campaign-results", 1
 """The kind and (highest) schema of the table this module reads (written by :mod:`controllers.campaign`)."""
@@ -329,8 +333,9 @@ def _records(df: Any, columns: list[str]) -> list[dict[str, Any]]:
             for r in df[columns].to_dict("records")]
 
 
-def report_markdown(df: Any, stats: Any, by: list[str], worst: Any, figures: dict[str, str]) -> str:
-    """The text of ``report.md``."""
+def report_markdown(df: Any, stats: Any, by: list[str], worst: Any, figures: dict[str, str],
+                    comparisons: list[dict[str, Any]] | None = None) -> str:
+    """The text of ``report.md`` (``comparisons``: :func:`analysis.comparison.cell_comparisons`)."""
     spec = df.attrs.get("spec", {})
     name = spec.get("name", "campaign")
     axes = [a for a in ("airframe", "plant", "delay", "failure", "controller", "trajectory", "gust") if a in df.columns]
@@ -347,7 +352,8 @@ def report_markdown(df: Any, stats: Any, by: list[str], worst: Any, figures: dic
                  "intervals in brackets; `vehicle lost` counts tracking_lost, crashed, diverged and "
                  "controller_error.", ""]
     lines += statistics_table(stats, by)
-    lines += ["", "## Figures", ""]
+    lines += ["", *comparison_markdown(comparisons or [])]
+    lines += ["## Figures", ""]
     for key, fname in figures.items():
         lines += [f"![{key}]({fname})", "", FIGURE_CAPTIONS.get(key, ""), ""]
     lines += ["## Worst runs", "", "Lost vehicles first, then degraded runs, then the largest maximum error. Run "
@@ -385,12 +391,14 @@ def write_campaign_report(campaign: str | Path, out: str | Path | None = None, *
         names = {k: p.name for k, p in fig_paths.items()}
         keep = [*by, "seed", "outcome", "max_position_error", "position_rmse", "run_key", "command"]
         errors = df[df["status"] != "ok"]
+        comparisons = cell_comparisons(df) if len(df) else []
         summary = document(REPORT_KIND, REPORT_SCHEMA, campaign=df.attrs.get("spec", {}).get("name"),
                            runs=len(df), group_by=by, table=df.attrs.get("path"),
-                           groups=_records(stats, list(stats.columns)),
+                           groups=_records(stats, list(stats.columns)), comparisons=comparisons,
                            worst=_records(worst, keep),
                            errors=_records(errors, ["run_key", "status", "error", "command"]))
         files["summary"] = write_json(run.dir / "summary.json", summary)
-        files["report"] = write_text(run.dir / "report.md", report_markdown(df, stats, by, worst, names))
+        files["report"] = write_text(run.dir / "report.md", report_markdown(df, stats, by, worst, names,
+                                                                            comparisons))
         files.update(fig_paths)
     return CampaignReport(run.path, stats, worst, {k: run.path / p.name for k, p in files.items()})
