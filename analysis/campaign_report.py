@@ -253,39 +253,76 @@ def _groups(df: Any, by: list[str]) -> list[tuple[str, Any]]:
     return out
 
 
-def _figures(df: Any, stats: Any, by: list[str], folder: Path) -> dict[str, Path]:
+LINESTYLES: tuple[str, ...] = ("-", "--", ":", "-.")
+
+
+def controller_colors(df: Any) -> dict[str, str]:
+    """One colour per controller, the same in every figure of a report (the spec's order, matplotlib's cycle)."""
+    return {str(c): f"C{i % 10}" for i, c in enumerate(dict.fromkeys(df["controller"]))}
+
+
+def _facets(df: Any) -> list[tuple[str, Any]]:
+    """(title, rows) per airframe x trajectory, the panels of the distribution figures."""
+    keys = [a for a in ("airframe", "trajectory") if a in df.columns]
+    out = []
+    for key, g in (df.groupby(keys, sort=False) if keys else [((), df)]):
+        key = key if isinstance(key, tuple) else (key,)
+        out.append((", ".join(str(k) for k in key), g))
+    return out
+
+
+def campaign_figures(df: Any, stats: Any, by: list[str]) -> dict[str, Any]:
+    """The report's figures (matplotlib Figures by name, :data:`FIGURE_CAPTIONS`)."""
     from matplotlib.figure import Figure
 
+    colors = controller_colors(df)
+    rest = [a for a in by if a not in ("controller", "airframe", "trajectory")]  # line styles within a panel
     groups = _groups(df, by)
-    paths: dict[str, Path] = {}
+    facets = _facets(df[df["status"] == "ok"])
+    paths: dict[str, Any] = {}
+    ncol = min(3, max(len(facets), 1))
+    nrow = math.ceil(len(facets) / ncol) if facets else 1
     for col, name, label in (("position_rmse", "ecdf_position_rmse", "position RMSE [cm]"),
                              ("max_position_error", "ecdf_max_position_error", "maximum position error [cm]")):
-        fig = Figure(figsize=(7, 4.5))
-        ax = fig.add_subplot()
-        for glabel, g in groups:
-            x, f = ecdf(g[col])
-            if x.size:
-                ax.step(np.r_[x[0], x] * 100, np.r_[0.0, f], where="post", label=f"{glabel} (n={x.size})")
-        ax.set_xscale("log")
-        ax.set_xlabel(label)
-        ax.set_ylabel("fraction of runs")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
-        fig.tight_layout()
-        paths[name] = save_figure(fig, folder / f"{name}.png", dpi=110)
-    fig = Figure(figsize=(max(7, 1.1 * len(groups) + 3), 4.5))
+        fig = Figure(figsize=(4.6 * ncol, 3.6 * nrow + 0.6), layout="constrained")
+        axes = np.atleast_1d(fig.subplots(nrow, ncol, squeeze=False).ravel())
+        for ax, (title, g) in zip(axes, facets, strict=False):
+            styles = {k: LINESTYLES[i % len(LINESTYLES)] for i, k in
+                      enumerate(dict.fromkeys(tuple(r) for r in g[rest].itertuples(index=False)))} if rest else {}
+            for key, sub in g.groupby(["controller", *rest], sort=False):
+                key = key if isinstance(key, tuple) else (key,)
+                x, f = ecdf(sub[col])
+                if not x.size:
+                    continue
+                extra = ", ".join(str(k) for k in key[1:])
+                ax.step(np.r_[x[0], x] * 100, np.r_[0.0, f], where="post", color=colors[str(key[0])],
+                        ls=styles.get(tuple(key[1:]), "-"), label=f"{key[0]}{', ' + extra if extra else ''} "
+                                                                 f"(n={x.size})")
+            ax.set_xscale("log")
+            ax.set_title(title, fontsize=9)
+            ax.set_xlabel(label)
+            ax.set_ylabel("fraction of runs")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7, loc="lower right")
+        for ax in axes[len(facets):]:
+            ax.set_visible(False)
+        paths[name] = fig
+    labels = [f"{lab}\n(n={len(g)})" for lab, g in groups]
+    fig = Figure(figsize=(max(7, 1.2 * len(groups) + 3), 5.0), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, col, label in ((axes[0], "position_rmse", "position RMSE [cm]"),
                            (axes[1], "max_position_error", "maximum position error [cm]")):
         data = [_finite(g[col]) * 100 for _, g in groups]
-        ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
-        ax.set_xticks(range(1, len(groups) + 1), [lab for lab, _ in groups], rotation=30, ha="right", fontsize=7)
+        box = ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True, patch_artist=True)
+        for patch, (_, g) in zip(box["boxes"], groups, strict=True):
+            patch.set_facecolor(colors.get(str(g["controller"].iloc[0]), "C0") if len(g) else "0.8")
+            patch.set_alpha(0.5)
+        ax.set_xticks(range(1, len(groups) + 1), labels, rotation=30, ha="right", fontsize=7)
         ax.set_yscale("log")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3, axis="y")
-    fig.tight_layout()
-    paths["box_position"] = save_figure(fig, folder / "box_position.png", dpi=110)
-    fig = Figure(figsize=(max(7, 1.1 * len(groups) + 3), 4.5))
+    paths["box_position"] = fig
+    fig = Figure(figsize=(max(7, 1.2 * len(groups) + 3), 5.0), layout="constrained")
     ax = fig.add_subplot()
     xs = np.arange(len(stats))
     records = stats.to_dict("records")
@@ -296,34 +333,48 @@ def _figures(df: Any, stats: Any, by: list[str], folder: Path) -> dict[str, Path
         high = np.array([d[f"high_{name}"] for d in records], dtype=float) * 100
         ax.bar(xs + (k - 1) * 0.27, rate, 0.27, color=color, label=name if name != "failed" else "vehicle lost",
                yerr=np.vstack([np.maximum(rate - low, 0), np.maximum(high - rate, 0)]), capsize=3)
-    ax.set_xticks(xs, [_label(d, by) for d in records], rotation=30, ha="right", fontsize=7)
+    ax.set_xticks(xs, [f"{_label(d, by)}\n(n={d['with_result']})" for d in records], rotation=30, ha="right",
+                  fontsize=7)
     ax.set_ylabel("runs [%] (Wilson 95 % interval)")
     ax.set_ylim(0, 105)
     ax.grid(True, alpha=0.3, axis="y")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths["outcomes"] = save_figure(fig, folder / "outcomes.png", dpi=110)
-    fig = Figure(figsize=(max(7, 1.1 * len(groups) + 3), 4.5))
+    paths["outcomes"] = fig
+    fig = Figure(figsize=(max(7, 1.2 * len(groups) + 3), 5.0), layout="constrained")
     ax = fig.add_subplot()
     data = [_finite(g["solve_time_p99"]) * 1e3 for _, g in groups]
-    ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
-    for period in sorted({d["control_period"] for d in records if math.isfinite(d["control_period"])}):
-        ax.axhline(period * 1e3, color="r", ls="--", lw=1)
-    ax.set_xticks(range(1, len(groups) + 1), [lab for lab, _ in groups], rotation=30, ha="right", fontsize=7)
+    box = ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True, patch_artist=True)
+    for patch, (_, g) in zip(box["boxes"], groups, strict=True):
+        patch.set_facecolor(colors.get(str(g["controller"].iloc[0]), "C0") if len(g) else "0.8")
+        patch.set_alpha(0.5)
+    periods = sorted({d["control_period"] for d in records if math.isfinite(d["control_period"])})
+    for i, period in enumerate(periods):
+        ax.axhline(period * 1e3, color="r", ls=LINESTYLES[1 + i % 3], lw=1,
+                   label=f"control period {1000 * period:g} ms")
+    ax.set_xticks(range(1, len(groups) + 1), labels, rotation=30, ha="right", fontsize=7)
     ax.set_yscale("log")
-    ax.set_ylabel("per-run p99 solve time [ms] (dashed: control periods)")
+    ax.set_ylabel("per-run p99 solve time [ms]")
     ax.grid(True, alpha=0.3, axis="y")
-    fig.tight_layout()
-    paths["solve_times"] = save_figure(fig, folder / "solve_times.png", dpi=110)
+    if periods:
+        ax.legend(fontsize=8, loc="upper right")
+    paths["solve_times"] = fig
     return paths
 
 
+def _figures(df: Any, stats: Any, by: list[str], folder: Path) -> dict[str, Path]:
+    return {name: save_figure(fig, folder / f"{name}.png", dpi=110)
+            for name, fig in campaign_figures(df, stats, by).items()}
+
+
 FIGURE_CAPTIONS = {
-    "ecdf_position_rmse": "Empirical distribution of the position RMSE per group (log scale).",
-    "ecdf_max_position_error": "Empirical distribution of the maximum position error per group (log scale).",
-    "box_position": "Box plots of the position RMSE and the maximum position error per group (whiskers 1.5 IQR).",
-    "outcomes": "Outcome rates per group with Wilson 95 % intervals.",
-    "solve_times": "Per-run p99 solve time per group; the dashed lines are the control periods.",
+    "ecdf_position_rmse": "Empirical distribution of the position RMSE, one panel per airframe and trajectory, one "
+                          "colour per controller (the same in every figure; line styles for the other axes; log "
+                          "scale).",
+    "ecdf_max_position_error": "Empirical distribution of the maximum position error, panels and colours as above.",
+    "box_position": "Box plots of the position RMSE and the maximum position error per group, coloured by "
+                    "controller, n under each label (whiskers 1.5 IQR).",
+    "outcomes": "Outcome rates per group with Wilson 95 % intervals (n: runs with a result).",
+    "solve_times": "Per-run p99 solve time per group, coloured by controller; the lines are the control periods.",
 }
 
 

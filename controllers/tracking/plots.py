@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -12,21 +13,31 @@ from .run import TrackingResult
 
 def write_plots(result: TrackingResult, out: Path) -> dict[str, Path]:
     """Position vs reference, errors, attitude, rotor speeds vs limits, wind, solve-time histogram."""
-    import matplotlib
+    paths: dict[str, Path] = {}
+    for name, fig in run_figures(result).items():
+        paths[name] = Path(out) / f"{name}.png"
+        fig.savefig(paths[name], dpi=110)
+    return paths
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def run_figures(result: TrackingResult) -> dict[str, Any]:
+    """The run's figures (matplotlib Figures by name, not attached to pyplot: nothing to close)."""
+    from matplotlib.figure import Figure
+
+    class _Plt:  # the subplots() of pyplot, on Figures that no global state holds
+        @staticmethod
+        def subplots(*args: Any, figsize: Any = None, **kwargs: Any) -> Any:
+            fig = Figure(figsize=figsize, layout="constrained")
+            return fig, fig.subplots(*args, **kwargs)
+
+    plt = _Plt()
     sim, t = result.simulation, result.simulation.t
     title = f"{sim.airframe.name} (tilt {sim.airframe.tilt_deg:g} deg): {result.scenario.label()}"
-    paths: dict[str, Path] = {}
+    figures: dict[str, Any] = {}
 
     def save(fig: Any, name: str) -> None:
-        fig.suptitle(title, fontsize=9)
-        fig.tight_layout()
-        paths[name] = out / f"{name}.png"
-        fig.savefig(paths[name], dpi=110)
-        plt.close(fig)
+        fig.suptitle(textwrap.fill(title, 110), fontsize=9)
+        figures[name] = fig
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i, (ax, lab) in enumerate(zip(axes, "xyz", strict=True)):
@@ -63,8 +74,10 @@ def write_plots(result: TrackingResult, out: Path) -> dict[str, Path]:
     rpm = sim.rpm
     for i in range(rpm.shape[1]):
         ax.plot(t, rpm[:, i], lw=0.8, label=f"motor {i + 1}")
-    ax.axhline(sim.airframe.max_rpm, color="k", ls="--", lw=1, label="limits")
+    ax.axhline(sim.airframe.max_rpm, color="k", ls="--", lw=1, label="rotor limits")
     ax.axhline(float(np.sqrt(sim.airframe.rotor_limits()[0].max()) * 30 / np.pi), color="k", ls="--", lw=1)
+    for ev in sim.failures:
+        ax.axvline(ev.time, color="r", ls=":", lw=1.2, label=f"motor {ev.motor} fails ({ev.mode})")
     ax.set_ylabel("rotor speed [rpm]")
     ax.set_xlabel("time [s]")
     ax.legend(loc="best", fontsize=7, ncol=4)
@@ -89,4 +102,4 @@ def write_plots(result: TrackingResult, out: Path) -> dict[str, Path]:
     ax.set_ylabel("control steps")
     ax.legend(loc="best")
     save(fig, "solve_time")
-    return paths
+    return figures
