@@ -23,7 +23,7 @@ def texts_off_canvas(fig) -> list[str]:
     width, height = canvas.get_width_height()
     ticks, drawn = set(), set()  # tick labels outside the view limits exist but are not drawn
     for ax in fig.axes:
-        for axis in (ax.xaxis, ax.yaxis):
+        for axis in (ax.xaxis, ax.yaxis, *([ax.zaxis] if hasattr(ax, "zaxis") else [])):
             for tick in axis.get_major_ticks() + axis.get_minor_ticks():
                 ticks |= {id(tick.label1), id(tick.label2)}
             for tick in axis._update_ticks():
