@@ -55,17 +55,19 @@ _FROM_EXIT = {ExitStatus.CRASHED: Outcome.CRASHED, ExitStatus.NON_FINITE: Outcom
 
 SATURATION_LIMIT: float = 0.75
 """Default share of the run with a working rotor at a speed limit above which a completed run is degraded."""
-ACTIVITY_SLEW_SHARE: float = 0.25
-"""The default actuator-activity limit is this share of ``1 / tau_m`` (the airframe's mean motor time constant):
-a full-range bang-bang of every rotor at 3.5 Hz through the default 30/60 ms motors is 7.3 /s RMS against a limit
-of 5.6 /s, flights in moderate turbulence on the realistic plant stay below 4 /s."""
+ACTIVITY_SLEW_SHARE: float = 1.0 / 3.0
+"""The default actuator-activity limit is this share of ``1 / tau_m`` (``tau_m`` the airframe's slower motor time
+constant, :attr:`mrctrl.propulsion.MotorDynamics.time_constant`): 5.6 /s with the default 30/60 ms motors, between
+the 7.3 /s RMS of a full-range bang-bang of every rotor at 3.5 Hz through them and the at most 3.9 /s measured in
+flights in moderate turbulence on the realistic plant."""
 DEFAULT_ACTIVITY_LIMIT: float = 5.0
 """The actuator-activity limit [1/s] of an airframe that gives no motor dynamics."""
 
 
 def activity_limit(airframe: Any) -> float:
     """The default limit [1/s] on the rotor-speed RMS rate (normalised by omega_max) of ``airframe``:
-    :data:`ACTIVITY_SLEW_SHARE` / tau_m, or :data:`DEFAULT_ACTIVITY_LIMIT` without motor dynamics."""
+    :data:`ACTIVITY_SLEW_SHARE` / tau_m (the slower motor time constant), or :data:`DEFAULT_ACTIVITY_LIMIT` without
+    motor dynamics."""
     motor = getattr(airframe, "motor", None)
     if motor is None or motor.ideal:
         return DEFAULT_ACTIVITY_LIMIT

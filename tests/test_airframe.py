@@ -65,7 +65,8 @@ def test_invalid_rotor(kwargs, message):
 def test_errors_are_value_errors():
     with pytest.raises(ValueError):
         Airframe(**_kw(mass=-1))
-    with pytest.raises(ValueError, match="unknown airframe preset 'hexa_y'; known presets: default, hexa_x"):
+    with pytest.raises(ValueError, match=r"unknown airframe preset 'hexa_y' \(did you mean 'hexa_x'\?\); "
+                                         "known presets: default, hexa_x"):
         airframes.get("hexa_y")
     with pytest.raises(UnknownPresetError):
         airframes.get("hexa_y")

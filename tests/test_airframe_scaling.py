@@ -177,13 +177,27 @@ def test_zoo_flies_with_airframe_defaults_in_a_steady_wind(controller):
 def test_zoo_flies_the_airframes_own_motor_lag_and_the_realistic_plant(controller, plant):
     """The same with the airframe's motor lag in the plant (72 ms on the micro quadrotor, 50/100 ms on the
     octorotor), and on the realistic plant (dispersion, rotor aerodynamics, late noisy sensors) with its seed 1:
-    the seed on which the LQR's earlier defaults lost the 30 g quadrotor (1.7 m)."""
-    plant = PlantModel(name="motors", motors=None) if plant == "motors" else plant
+    the seed on which the LQR's earlier defaults lost the 30 g quadrotor (1.7 m).
+
+    Some runs are honestly degraded, not completed (issue 21, item 2), and the vehicle is still held: the paper's
+    radial 20 deg hexarotor in the 3 m/s wind on the realistic plant holds the figure-eight (2-3 cm RMSE) only
+    with a rotor at a speed limit 87-97 % of the time (rotors 3 and 4 at the top 40 % of it), and SE(3) and the
+    LQR swing its speeds at 5-6 omega_max/s RMS; the LQR swings the 8 kg octorotor's slow rotors at 3.7
+    omega_max/s, 3.7 Hz (its limit with 100 ms motors is 3.3). A degraded run may only be so for its actuators
+    (saturation, activity), never for fallbacks."""
+    plant_model = PlantModel(name="motors", motors=None) if plant == "motors" else plant
     for label, af in ZOO.items():
         res = run_scenario(TrackingScenario(trajectory="figure8", duration=6.0, gust="steady:3,0,0", seed=1,
-                                            controller=controller, airframe=af, plant=plant))
+                                            controller=controller, airframe=af, plant=plant_model))
         err = np.asarray(res.position_error)  # |p - p_ref| on the plant grid [m]
-        assert res.metrics.outcome == "completed", (label, res.metrics.outcome_reason)
+        m = res.metrics
+        if label == "hexa_radial_20" and plant == "realistic":
+            assert m.outcome == "degraded" and m.saturation_fraction > 0.75, (label, m.outcome_reason)
+        if m.outcome == "degraded":
+            assert plant == "realistic" and "fell back" not in m.outcome_reason and (
+                "at a speed limit" in m.outcome_reason or "limit cycle" in m.outcome_reason), (label, m.outcome_reason)
+        else:
+            assert m.outcome == "completed", (label, m.outcome_reason)
         assert float(err[res.simulation.t >= 1.0].max()) < 0.2, label
 
 

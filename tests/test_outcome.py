@@ -232,7 +232,7 @@ def test_a_limit_cycle_is_degraded_with_its_frequency():
     # the same motion at a tenth of the frequency is control, not a limit cycle
     slow_rms, _ = actuator_activity(_bang_bang(0.35, 6.0), 0.01)
     assert slow_rms < activity_limit(FLAT)
-    assert activity_limit(FLAT) == pytest.approx(0.25 / FLAT.motor.time_constant)
+    assert activity_limit(FLAT) == pytest.approx(1 / 3 / FLAT.motor.time_constant)
     assert activity_limit(FLAT.replace(motor=None)) == 5.0
 
 

@@ -104,7 +104,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                         "degraded (default 0.75)")
     p.add_argument("--activity-limit", type=float, default=None, metavar="PER_S",
                    help="RMS rate of the rotor speeds over omega_max [1/s] above which a completed run is degraded, "
-                        "a limit cycle (default: 0.25 / the airframe's motor time constant, 5 without one)")
+                        "a limit cycle (default: 1/3 / the airframe's slower motor time constant, 5 without one)")
     add_run_options(p)
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=run)
