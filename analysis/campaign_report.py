@@ -7,7 +7,8 @@ re-simulated -- and write ``report.md``, ``summary.json`` and figures.
 * :func:`campaign_statistics` (DataFrame) -> DataFrame, one row per group: the varying axes among
   controller, airframe, plant, delay, failure, trajectory and gust (controller and airframe always). Columns:
   ``runs``; ``with_result`` (runs whose ``status`` is ``ok``); ``errors`` (runs that raised or lost their
-  worker); per outcome (completed, degraded, tracking_lost, crashed, diverged, controller_error) its count,
+  worker); per outcome (completed, landed runs included; degraded, tracking_lost, crashed, diverged,
+  controller_error) its count,
   ``rate_OUTCOME`` (of the runs with a result) and the Wilson 95 % interval ``low_OUTCOME`` /
   ``high_OUTCOME`` (:func:`mrctrl.statistics.wilson_interval`), and the same for ``failed`` (every outcome of
   severity failed: the vehicle was lost) and ``survived`` (its complement, the survival rate after a rotor
@@ -49,8 +50,9 @@ TABLE_KIND, TABLE_SCHEMA = "mrctrl-campaign-results", 1
 REPORT_KIND, REPORT_SCHEMA = "mrctrl-campaign-report", 1
 GROUP_AXES: tuple[str, ...] = ("controller", "airframe", "plant", "delay", "failure", "trajectory", "gust")
 """The axes a report groups by (when they vary; controller and airframe always)."""
-OUTCOMES: tuple[str, ...] = ("completed", "degraded", "tracking_lost", "crashed", "diverged", "controller_error")
-FAILED_OUTCOMES: tuple[str, ...] = ("tracking_lost", "crashed", "diverged", "controller_error")
+OUTCOMES: tuple[str, ...] = ("completed", "degraded", "tracking_lost", "crashed", "diverged", "controller_error",
+                             "battery_empty")
+FAILED_OUTCOMES: tuple[str, ...] = ("tracking_lost", "crashed", "diverged", "controller_error", "battery_empty")
 """The outcomes of severity ``failed`` (:mod:`mrctrl.outcome`): the flight lost the vehicle."""
 WORST = 10
 
@@ -121,7 +123,10 @@ def _group_stats(g: Any) -> dict[str, Any]:
     d: dict[str, Any] = {"runs": len(g), "with_result": n, "errors": int(len(g) - n)}
     counts = ok["outcome"].value_counts()
     for name in (*OUTCOMES, "failed"):
-        k = int(counts.get(name, 0)) if name != "failed" else int(sum(counts.get(o, 0) for o in FAILED_OUTCOMES))
+        if name == "failed":
+            k = int(sum(counts.get(o, 0) for o in FAILED_OUTCOMES))
+        else:  # a flight that ends on the ground after soft touchdowns (outcome "landed") completed
+            k = int(counts.get(name, 0)) + (int(counts.get("landed", 0)) if name == "completed" else 0)
         low, high = wilson_interval(k, n)
         d[name] = k
         d[f"rate_{name}"] = k / n if n else float("nan")

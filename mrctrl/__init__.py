@@ -17,6 +17,7 @@ from .errors import AirframeError, InputError, MrctrlError, NoHoverError, Solver
 _LAZY: dict[str, str] = {
     "Airframe": "airframe", "Rotor": "airframe",
     "Model": "model", "build_model": "model",
+    "BodyWrench": "plant", "body_wrench": "plant", "Ground": "ground",
     "REFERENCES": "references", "get_reference": "references",
     "ExitStatus": "simulation", "RpmSchedule": "simulation", "SimulationResult": "simulation",
     "simulate": "simulation",
@@ -27,7 +28,9 @@ _LAZY: dict[str, str] = {
 
 if TYPE_CHECKING:  # pragma: no cover
     from .airframe import Airframe, Rotor
+    from .ground import Ground
     from .model import Model, build_model
+    from .plant import BodyWrench, body_wrench
     from .references import REFERENCES, get_reference
     from .simulation import ExitStatus, RpmSchedule, SimulationResult, simulate
     from .trim import HoverTrim, hover_trim
@@ -37,7 +40,8 @@ __version__: str
 """The installed mrctrl version."""
 
 __all__ = [
-    "Airframe", "Rotor", "Model", "build_model", "simulate", "SimulationResult", "ExitStatus", "RpmSchedule",
+    "Airframe", "Rotor", "Model", "build_model", "body_wrench", "BodyWrench", "Ground",
+    "simulate", "SimulationResult", "ExitStatus", "RpmSchedule",
     "HoverTrim", "hover_trim", "get_reference", "REFERENCES", "parse_wind_spec", "NoWind", "SteadyWind",
     "OneMinusCosineGust", "DrydenTurbulence", "CompositeWind",
     "AirframeError", "InputError", "MrctrlError", "NoHoverError", "SolverError", "UnknownPresetError",

@@ -279,11 +279,14 @@ class Airframe:
         return self.rotor_radius if self.rotor_radius is not None else estimated_rotor_radius(self.positions)
 
     def nominal_rotor_aerodynamics(self) -> RotorAerodynamics:
-        """``rotor_aerodynamics``, or when not given the coefficients scaled from the thrust coefficient and
-        :attr:`propeller_radius` (:func:`mrctrl.propulsion.scaled_rotor_aerodynamics`)."""
+        """``rotor_aerodynamics``, or when not given the coefficients scaled from the thrust coefficient,
+        :attr:`propeller_radius` and :attr:`arm_length` (:func:`mrctrl.propulsion.scaled_rotor_aerodynamics`);
+        the effects a given one leaves None (translational lift, parasitic drag, ground effect) are the scaled
+        ones."""
+        scaled = scaled_rotor_aerodynamics(self.thrust_coefficient, self.propeller_radius, self.arm_length)
         if self.rotor_aerodynamics is not None:
-            return self.rotor_aerodynamics
-        return scaled_rotor_aerodynamics(self.thrust_coefficient, self.propeller_radius)
+            return self.rotor_aerodynamics.completed_with(scaled)
+        return scaled
 
     @property
     def max_rpm(self) -> float:
@@ -326,6 +329,10 @@ class Airframe:
         lines.append(f"  rotor drag k_d = {aero.rotor_drag:.4g} kg/rad, inflow k_z = {aero.inflow:.4g} kg/rad"
                      + ("" if self.rotor_aerodynamics is not None else
                         f" (scaled from b and rotor radius {1e3 * self.propeller_radius:.4g} mm)"))
+        c_d = aero.drag_coefficients
+        lines.append(f"  translational lift k_h = {aero.translational_lift or 0.0:.4g} kg/m, frame drag c_D = "
+                     f"{c_d[0]:.3g}/{c_d[1]:.3g}/{c_d[2]:.3g} N/(m/s)^2, ground effect "
+                     f"{'on' if aero.ground_effect else 'off'} (the realistic plant's)")
         if self.layout is not None:
             lay = self.layout
             lines.append(f"  layout: l = {lay.arm_length} m, tilt {lay.tilt_deg} deg, scheme {lay.scheme}"

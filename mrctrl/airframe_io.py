@@ -75,7 +75,8 @@ def airframe_to_dict(af: Airframe) -> dict[str, Any]:
     for key in _TABLES:
         value = getattr(af, key)
         if value is not None:
-            d[key] = {k: v for k, v in vars(value).items() if v is not None}
+            d[key] = {k: list(v) if isinstance(v, tuple) else v for k, v in vars(value).items()
+                      if v is not None and not (k == "flapping" and v == 0.0)}
     if af.layout is not None:
         lay = af.layout
         d["layout"] = {"chi_deg": list(lay.chi_deg), "arm_length": lay.arm_length, "spins": list(lay.spins),

@@ -207,7 +207,10 @@ def build_model(airframe: Airframe, rotor_aerodynamics: bool = False) -> Model:
         raise InputError(f"airframe must be an mrctrl Airframe, got {type(airframe).__name__}")
     if not isinstance(rotor_aerodynamics, bool):
         raise InputError(f"rotor_aerodynamics must be True or False, got {rotor_aerodynamics!r}")
-    aero = airframe.nominal_rotor_aerodynamics() if rotor_aerodynamics else None
+    aero = None
+    if rotor_aerodynamics:  # the rotor drag and inflow only: translational lift, frame drag and ground effect stay
+        nominal = airframe.nominal_rotor_aerodynamics()  # the plant's (smaller, or the ground's, not the model's)
+        aero = RotorAerodynamics(rotor_drag=nominal.rotor_drag, inflow=nominal.inflow)
     return _build_model(airframe, airframe.layout, aero)
 
 

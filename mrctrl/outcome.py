@@ -6,9 +6,11 @@ closed-loop run (``mrctrl track``, ``mrctrl simulate``, campaigns) is, in this o
 ============== ========= =======================================================================================
 outcome        severity  when
 ============== ========= =======================================================================================
-crashed        failed    z went below the ground plane
+crashed        failed    a hard touchdown or tipping over on the ground (:mod:`mrctrl.ground`), or z below a
+                         ground without contact
 diverged       failed    a state became non-finite or left the divergence bounds
 controller_err failed    the controller raised or returned something that is not a finite command
+battery_empty  failed    the battery reached its cut-off voltage (:mod:`mrctrl.battery`)
 tracking_lost  failed    the position error exceeded ``lost_threshold`` (default 1 m) at some instant
 degraded       degraded  completed, but the controller fell back on more than ``degraded_fraction`` (default 5 %)
                          of its steps, or, with the ``measured`` delay, missed more than that fraction of its
@@ -16,7 +18,8 @@ degraded       degraded  completed, but the controller fell back on more than ``
                          limit more than ``saturation_limit`` (75 %) of the time, or the rotor speeds swung
                          faster than ``activity_limit`` (RMS rate over omega_max, :func:`activity_limit`: a
                          limit cycle)
-completed      ok        none of the above
+landed         ok        none of the above, and the run ended with the vehicle on the ground after soft touchdowns
+completed      ok        none of the above, in the air
 ============== ========= =======================================================================================
 
 Exit codes of the commands (:data:`EXIT_CODES`): 0 completed, 3 degraded, 4 failed (2 is bad input).
@@ -39,18 +42,21 @@ class Outcome(Status):
     """How a run ended (table in :mod:`mrctrl.outcome`)."""
 
     COMPLETED = ("completed", Severity.OK)
+    LANDED = ("landed", Severity.OK)
     DEGRADED = ("degraded", Severity.DEGRADED)
     TRACKING_LOST = ("tracking_lost", Severity.FAILED)
     CRASHED = ("crashed", Severity.FAILED)
     DIVERGED = ("diverged", Severity.FAILED)
     CONTROLLER_ERROR = ("controller_error", Severity.FAILED)
+    BATTERY_EMPTY = ("battery_empty", Severity.FAILED)
 
 
 EXIT_CODES: dict[Severity, int] = {Severity.OK: 0, Severity.DEGRADED: 3, Severity.FAILED: 4}
 """Exit code of ``mrctrl track`` / ``simulate`` per outcome severity (2 is reserved for bad input)."""
 
 _FROM_EXIT = {ExitStatus.CRASHED: Outcome.CRASHED, ExitStatus.NON_FINITE: Outcome.DIVERGED,
-              ExitStatus.DIVERGED: Outcome.DIVERGED, ExitStatus.CONTROLLER_ERROR: Outcome.CONTROLLER_ERROR}
+              ExitStatus.DIVERGED: Outcome.DIVERGED, ExitStatus.CONTROLLER_ERROR: Outcome.CONTROLLER_ERROR,
+              ExitStatus.BATTERY_EMPTY: Outcome.BATTERY_EMPTY}
 
 
 SATURATION_LIMIT: float = 0.75
@@ -138,7 +144,10 @@ def run_outcome(sim: SimulationResult, position_error: np.ndarray | None = None,
         reasons.append(f"the rotor speeds swung at {rotor_rate_rms:.3g} omega_max/s RMS{tone} (more than "
                        f"{limit:.3g}: a limit cycle, not control)")
     if reasons:
-        return Outcome.DEGRADED, "completed, but " + " and ".join(reasons)
+        return Outcome.DEGRADED, f"{'landed' if sim.status is ExitStatus.LANDED else 'completed'}, but " \
+            + " and ".join(reasons)
+    if sim.status is ExitStatus.LANDED:
+        return Outcome.LANDED, sim.message
     return Outcome.COMPLETED, sim.message
 
 
@@ -149,7 +158,7 @@ def exit_code(outcome: Outcome) -> int:
 
 def warning_line(outcome: Outcome, reason: str) -> str | None:
     """The one-line warning a command prints for an outcome that is not ``completed`` (None otherwise)."""
-    if outcome is Outcome.COMPLETED:
+    if outcome.severity is Severity.OK:
         return None
     return f"mrctrl: warning: run {outcome.value}: {reason}"
 

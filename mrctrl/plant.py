@@ -19,7 +19,14 @@ Effects (frames and signs of :mod:`mrctrl.conventions`: E Z-up, B FLU, PR = +1 f
       ``rotorpy/vehicles/multirotor.py``): with ``v_i = R^T (v - wind) + w x p_i`` the air-relative velocity
       of rotor i's hub in B, each rotor adds the force
       ``F_i = -omega_i (k_d (v_i - (n_i . v_i) n_i) + k_z (n_i . v_i) n_i)`` at ``p_i`` (rotor drag, or H-force,
-      in the rotor plane, and the axial-inflow thrust change), and its torque ``p_i x F_i``.
+      in the rotor plane, and the axial-inflow thrust change), and its torque ``p_i x F_i``; the translational
+      lift ``k_h |v_inplane|^2`` along n_i, the blade-flapping moment ``-k_flap omega_i (v_i x n_i)`` and the
+      frame's quadratic drag ``-|v| diag(c_D) v`` (:class:`~mrctrl.propulsion.RotorAerodynamics`: RotorPy's
+      ``compute_body_wrench`` for rotors along body z, which :func:`body_wrench` reproduces).
+    * **The ground** (:mod:`mrctrl.ground`, the ``ground`` of :func:`mrctrl.simulation.simulate`): contact forces at
+      the feet and, with ``RotorAerodynamics.ground_effect``, each rotor's Cheeseman-Bennett thrust gain.
+    * **Battery** (:class:`~mrctrl.battery.Battery`, optional ``battery``): b and d scale with
+      ``(V / V_nominal)^2`` of the sagging terminal voltage.
     * **Parameter dispersion** (:class:`Dispersion`, relative standard deviations, seeded): mass, principal
       inertias, a centre-of-gravity offset [m] (the rotors sit at ``p_i - delta`` from the true centre of
       gravity), and per-rotor thrust and drag coefficients b_i, d_i. :meth:`PlantModel.vehicle` draws one
@@ -49,19 +56,22 @@ bias, at 100 Hz (EKF2's 10 ms prediction period) and 10 ms latency. The default 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from .airframe import Airframe
+from .battery import Battery
 from .conventions import GRAVITY, N_QUATERNION_STATES, quaternion_to_rotation
 from .errors import InputError, did_you_mean
 from .geometry import movement_matrix_from_geometry
+from .ground import N_GROUND_PARAMETERS, Ground, contact_wrench, get_ground, ground_effect_factor
 from .propulsion import MotorDynamics, RotorAerodynamics
 from .propulsion import checked_number as _number
 from .protocols import Telemetry
@@ -164,8 +174,11 @@ class PlantModel:
     aerodynamics: RotorAerodynamics | None = field(default_factory=RotorAerodynamics)
     dispersion: Dispersion = field(default_factory=Dispersion)
     sensors: SensorModel = field(default_factory=SensorModel)
+    battery: Battery | None = None
 
     def __post_init__(self) -> None:
+        if self.battery is not None and not isinstance(self.battery, Battery):
+            raise InputError(f"PlantModel.battery must be a Battery or None, got {self.battery!r}")
         if not isinstance(self.name, str) or not self.name.strip():
             raise InputError(f"PlantModel.name must be a non-empty string, got {self.name!r}")
         for name, cls in (("motors", MotorDynamics), ("aerodynamics", RotorAerodynamics),
@@ -197,7 +210,8 @@ class PlantModel:
         motors or aerodynamics from the airframe is not (the airframes that have none are refused)."""
         if not self.resolved:
             return False
-        return self.motors.ideal and self.aerodynamics.ideal and self.dispersion.ideal  # type: ignore[union-attr]
+        return (self.motors.ideal and self.aerodynamics.ideal  # type: ignore[union-attr]
+                and self.dispersion.ideal and self.battery is None)
 
     def for_airframe(self, airframe: Airframe) -> PlantModel:
         """This plant with the airframe's values filled in: ``motors`` / ``aerodynamics`` None become the
@@ -241,6 +255,8 @@ class PlantModel:
             value = getattr(self, part)
             out[part] = AIRFRAME_VALUES if value is None else {
                 f.name: getattr(value, f.name) for f in dataclasses.fields(value) if getattr(value, f.name) is not None}
+        if self.battery is not None:
+            out["battery"] = {f.name: getattr(self.battery, f.name) for f in dataclasses.fields(self.battery)}
         return out
 
 
@@ -291,7 +307,7 @@ REALISTIC_PROVENANCE: dict[str, str] = {
 PLANT_SCHEMA = 1
 """Version of the plant file format (the optional top-level ``schema`` key; files without it are version 1)."""
 
-_PLANT_KEYS = {"name", "schema", *_PARTS}
+_PLANT_KEYS = {"name", "schema", "battery", *_PARTS}
 
 
 def plant_from_dict(data: dict[str, Any], source: str = "plant") -> PlantModel:
@@ -324,6 +340,19 @@ def plant_from_dict(data: dict[str, Any], source: str = "plant") -> PlantModel:
             parts[part] = cls(**table)
         except InputError as exc:
             raise InputError(f"{source}: [{part}] {exc}") from exc
+    if "battery" in data:
+        table = data["battery"]
+        if not isinstance(table, dict):
+            raise InputError(f"{source}: [battery] must be a table, got {table!r}")
+        allowed = {f.name for f in dataclasses.fields(Battery)}
+        bad = sorted(set(table) - allowed)
+        if bad:
+            raise InputError(f"{source}: unknown key(s) {bad} in [battery]{did_you_mean(bad[0], allowed)}; allowed: "
+                             f"{sorted(allowed)}")
+        try:
+            parts["battery"] = Battery(**table)
+        except InputError as exc:
+            raise InputError(f"{source}: [battery] {exc}") from exc
     return PlantModel(name=data.get("name", Path(source).stem if source != "plant" else "custom"), **parts)
 
 
@@ -558,26 +587,109 @@ class TrueVehicle:
         return np.hstack(cols)
 
 
-def parameter_vector(vehicle: TrueVehicle, plant: PlantModel) -> np.ndarray:
-    """The true vehicle and the plant's coefficients as the parameter vector of :func:`plant_dynamics`
-    (one compiled Function serves every dispersed vehicle of the same rotor count and effects):
-    [mass, inertia (9, column-major), positions (3n), axes (3n), spins (n), b (n), d (n), J_r, body drag (3),
-    k_d, k_z, tau_up, tau_down, slew_limit] (the time constants times the vehicle's ``motor_time_scale``);
-    ``plant`` resolved (:meth:`PlantModel.for_airframe`)."""
+def parameter_vector(vehicle: TrueVehicle, plant: PlantModel, ground: Ground | None = None) -> np.ndarray:
+    """The true vehicle, the plant's coefficients and the ground as the parameter vector of
+    :func:`plant_dynamics` (one compiled Function serves every dispersed vehicle of the same rotor count and
+    effects): [mass, inertia (9, column-major), positions (3n), axes (3n), spins (n), b (n), d (n), J_r, body drag
+    (3), k_d, k_z, tau_up, tau_down, slew_limit, k_h, c_D (3), k_flap, the ground's 6
+    (:meth:`mrctrl.ground.Ground.parameters`, zeros without a ground), rotor radius, ground effect (1 or 0), the
+    battery's factor (V / V_nominal)^2 on b and d (1 here; the simulator sets it, :mod:`mrctrl.battery`)] (the
+    time constants times the vehicle's ``motor_time_scale``); ``plant`` resolved (:meth:`PlantModel.for_airframe`)."""
     plant._require_resolved("parameter_vector")
     m, a = plant.motors, plant.aerodynamics
     scale = vehicle.motor_time_scale
+    n = vehicle.spins.size
+    ground_part = ground.parameters(vehicle.mass, n) if ground is not None and ground.contact \
+        else [ground.height if ground is not None else 0.0] + [0.0] * (N_GROUND_PARAMETERS - 1)
+    effect = 1.0 if ground is not None and a.ground_effect else 0.0
     return np.concatenate([
         [vehicle.mass], vehicle.inertia.T.ravel(), vehicle.positions.T.ravel(), vehicle.axes.T.ravel(),
         vehicle.spins, vehicle.thrust_coefficients, vehicle.drag_coefficients, [vehicle.rotor_inertia],
         vehicle.body_drag, [a.rotor_drag, a.inflow, scale * m.time_constant_up or 1.0,
-                            scale * m.time_constant_down or 1.0, m.slew_limit or 0.0]])
+                            scale * m.time_constant_down or 1.0, m.slew_limit or 0.0],
+        [a.translational_lift or 0.0, *a.drag_coefficients, a.flapping], ground_part,
+        [vehicle.airframe.propeller_radius, effect, 1.0]])
 
 
-def plant_dynamics(n_rotors: int, *, motors: bool, aerodynamics: bool, slew: bool) -> ca.Function:
+_PARAMETER_PARTS: tuple[tuple[str, int | str], ...] = (
+    ("mass", 1), ("inertia", 9), ("pos", "3n"), ("axes", "3n"), ("spins", "n"), ("b", "n"), ("d", "n"),
+    ("rotor_inertia", 1), ("body_drag", 3), ("k_d", 1), ("k_z", 1), ("tau_up", 1), ("tau_down", 1),
+    ("slew_limit", 1), ("k_h", 1), ("c_D", 3), ("k_flap", 1), ("ground", N_GROUND_PARAMETERS), ("rotor_radius", 1),
+    ("ground_effect", 1), ("battery_scale", 1))
+
+
+def parameter_slices(n: int) -> dict[str, slice]:
+    """Where each part of :func:`parameter_vector` sits for ``n`` rotors (names as in its docstring: mass,
+    inertia, pos, axes, spins, b, d, rotor_inertia, body_drag, k_d, k_z, tau_up, tau_down, slew_limit, k_h, c_D,
+    k_flap, ground, rotor_radius, ground_effect, battery_scale)."""
+    out, k = {}, 0
+    for name, size in _PARAMETER_PARTS:
+        m = {"n": n, "3n": 3 * n}.get(size, size) if isinstance(size, str) else size
+        out[name] = slice(k, k + int(m))
+        k += int(m)
+    return out
+
+
+def _parameter_size(n: int) -> int:
+    return parameter_slices(n)["battery_scale"].stop
+
+
+def _unpack(p: ca.SX, n: int) -> dict[str, Any]:
+    """The named parts of a :func:`parameter_vector` (symbolic)."""
+    out = {name: p[sl] for name, sl in parameter_slices(n).items()}
+    out["inertia"] = ca.reshape(out["inertia"], 3, 3)
+    out["pos"], out["axes"] = ca.reshape(out["pos"], 3, n), ca.reshape(out["axes"], 3, n)
+    return out
+
+
+def _body_wrench(x: ca.SX, u_eff: ca.SX, omega_eff: ca.SX, omega_dot: ca.SX | None, wind: ca.SX, q: dict[str, Any],
+                 n: int, *, aerodynamics: bool, ground: bool) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(force in B, moment in B, ground force in E) on the true vehicle at state ``x`` with actual rotor speeds
+    ``omega_eff`` [rad/s] and their squares ``u_eff`` (the rotors' acceleration torque with ``omega_dot``);
+    module docstring."""
+    R = quaternion_to_rotation(x[3:7])
+    pos_e, vel, rates = x[0:3], x[7:10], x[10:13]
+    axes, pos, spins = q["axes"], q["pos"], q["spins"]
+    v_air = R.T @ (vel - wind)
+    force = -q["body_drag"] * v_air
+    torque = ca.SX.zeros(3)
+    if aerodynamics:
+        force = force - ca.norm_2(v_air) * (q["c_D"] * v_air)
+    if ground:
+        height = q["ground"][0]
+    for i in range(n):
+        n_i, p_i = axes[:, i], pos[:, i]
+        thrust = q["b"][i] * q["battery_scale"] * u_eff[i]
+        if ground:
+            hub = pos_e[2] + ca.dot(R[2, :].T, p_i) - height
+            thrust = thrust * (1 + q["ground_effect"] * (ground_effect_factor(hub, q["rotor_radius"]) - 1))
+        f_i = thrust * n_i
+        m_i = q["spins"][i] * (q["d"][i] * q["battery_scale"]) * u_eff[i] * n_i
+        if aerodynamics:
+            v_i = v_air + ca.cross(rates, p_i)
+            axial = ca.dot(n_i, v_i)
+            inplane = v_i - axial * n_i
+            f_i = f_i + q["k_h"] * ca.sumsqr(inplane) * n_i \
+                - omega_eff[i] * (q["k_d"] * inplane + q["k_z"] * axial * n_i)
+            m_i = m_i - q["k_flap"] * omega_eff[i] * ca.cross(v_i, n_i)
+        force = force + f_i
+        torque = torque + ca.cross(p_i, f_i) + m_i
+    torque = torque + q["rotor_inertia"] * ca.cross(rates, axes @ (spins * omega_eff))
+    if omega_dot is not None:
+        torque = torque + q["rotor_inertia"] * (axes @ (spins * omega_dot))
+    ground_force = ca.SX.zeros(3)
+    if ground:
+        feet = ca.vertcat(pos[0:2, :], -q["ground"][5] * ca.DM.ones(1, n))
+        ground_force, ground_torque = contact_wrench(pos_e, vel, R, rates, feet, q["ground"])
+        torque = torque + ground_torque
+    return force, torque, ground_force
+
+
+def plant_dynamics(n_rotors: int, *, motors: bool, aerodynamics: bool, slew: bool, ground: bool = False
+                   ) -> ca.Function:
     """``plant_dynamics(x, u, wind, disturbance, p) -> xdot`` of a true vehicle (module docstring), for
-    ``n_rotors`` rotors with or without motor dynamics, rotor aerodynamics and a slew limit; ``p`` is
-    :func:`parameter_vector`.
+    ``n_rotors`` rotors with or without motor dynamics, rotor aerodynamics, a slew limit and the ground (contact
+    and ground effect, :mod:`mrctrl.ground`); ``p`` is :func:`parameter_vector`.
 
     ``x`` is the 13-state quaternion state (:mod:`mrctrl.conventions`), followed by the n rotor speeds [rad/s]
     when the motors have dynamics; ``u`` the commanded omega^2 (n) [rad^2/s^2]; ``wind`` the air velocity in E
@@ -588,70 +700,41 @@ def plant_dynamics(n_rotors: int, *, motors: bool, aerodynamics: bool, slew: boo
     u = ca.SX.sym("u", n)
     wind = ca.SX.sym("wind", 3)
     dist = ca.SX.sym("disturbance", 6)
-    p = ca.SX.sym("p", 1 + 9 + 3 * n + 3 * n + 3 * n + 1 + 3 + 5)
-    k = 0
-
-    def take(size: int) -> ca.SX:
-        nonlocal k
-        out = p[k:k + size]
-        k += size
-        return out
-
-    mass = take(1)
-    inertia = ca.reshape(take(9), 3, 3)
-    pos = ca.reshape(take(3 * n), 3, n)
-    axes = ca.reshape(take(3 * n), 3, n)
-    spins, b, d = take(n), take(n), take(n)
-    rotor_inertia = take(1)
-    body_drag = take(3)
-    k_d, k_z, tau_up, tau_down, slew_limit = (take(1) for _ in range(5))
-    q, vel, rates = x[3:7], x[7:10], x[10:13]
-    R = quaternion_to_rotation(q)
+    p = ca.SX.sym("p", _parameter_size(n))
+    q = _unpack(p, n)
     if motors:
         omega_c = ca.sqrt(ca.fmax(u, 0))  # the commanded speed, exact (the plant is integrated, not linearised)
         omega = x[13:]
-        omega_dot = (omega_c - omega) / ca.if_else(omega_c > omega, tau_up, tau_down)
+        omega_dot = (omega_c - omega) / ca.if_else(omega_c > omega, q["tau_up"], q["tau_down"])
         if slew:
-            omega_dot = ca.fmin(ca.fmax(omega_dot, -slew_limit), slew_limit)
+            omega_dot = ca.fmin(ca.fmax(omega_dot, -q["slew_limit"]), q["slew_limit"])
         omega_eff = ca.fmax(omega, 0)
         u_eff = omega_eff**2
     else:  # the model's smoothed sqrt (mrctrl.model): with ideal motors this plant is the paper's model
-        omega_c = ca.sqrt(ca.fmax(u, 0) + _SQRT_EPS**2) - _SQRT_EPS
-        omega_eff, omega_dot, u_eff = omega_c, ca.SX.zeros(n), ca.fmax(u, 0)
-    v_air = R.T @ (vel - wind)
-    force = -body_drag * v_air
-    torque = ca.SX.zeros(3)
-    for i in range(n):
-        n_i, p_i = axes[:, i], pos[:, i]
-        thrust = b[i] * u_eff[i]
-        force = force + thrust * n_i
-        torque = torque + ca.cross(p_i, thrust * n_i) + spins[i] * d[i] * u_eff[i] * n_i
-        if aerodynamics:
-            v_i = v_air + ca.cross(rates, p_i)
-            axial = ca.dot(n_i, v_i)
-            f_i = -omega_eff[i] * (k_d * (v_i - axial * n_i) + k_z * axial * n_i)
-            force = force + f_i
-            torque = torque + ca.cross(p_i, f_i)
-    torque = torque + rotor_inertia * ca.cross(rates, axes @ (spins * omega_eff))
-    if motors:
-        torque = torque + rotor_inertia * (axes @ (spins * omega_dot))
-    acc = (R @ force + dist[0:3]) / mass + ca.DM([0.0, 0.0, -GRAVITY])
+        omega_eff = ca.sqrt(ca.fmax(u, 0) + _SQRT_EPS**2) - _SQRT_EPS
+        omega_dot, u_eff = None, ca.fmax(u, 0)
+    force, torque, ground_force = _body_wrench(x, u_eff, omega_eff, omega_dot, wind, q, n,
+                                               aerodynamics=aerodynamics, ground=ground)
+    R = quaternion_to_rotation(x[3:7])
+    mass, inertia, rates = q["mass"], q["inertia"], x[10:13]
+    acc = (R @ force + ground_force + dist[0:3]) / mass + ca.DM([0.0, 0.0, -GRAVITY])
     wdot = ca.solve(inertia, torque - ca.cross(rates, inertia @ rates) + dist[3:6])
-    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    qv = x[3:7]
+    qw, qx, qy, qz = qv[0], qv[1], qv[2], qv[3]
     pr, qr, rr = rates[0], rates[1], rates[2]
     dq = 0.5 * ca.vertcat(-qx * pr - qy * qr - qz * rr, qw * pr + qy * rr - qz * qr, qw * qr + qz * pr - qx * rr,
-                          qw * rr + qx * qr - qy * pr) + (1 - ca.dot(q, q)) * q
-    parts = [vel, dq, acc, wdot] + ([omega_dot] if motors else [])
+                          qw * rr + qx * qr - qy * pr) + (1 - ca.dot(qv, qv)) * qv
+    parts = [x[7:10], dq, acc, wdot] + ([omega_dot] if motors else [])
     return ca.Function("plant_dynamics", [x, u, wind, dist, p], [ca.vertcat(*parts)],
                        ["x", "u", "wind", "disturbance", "p"], ["xdot"], {"cse": True})
 
 
-def plant_rk4_step(n_rotors: int, dt: float | None, *, motors: bool, aerodynamics: bool, slew: bool
-                   ) -> ca.Function:
+def plant_rk4_step(n_rotors: int, dt: float | None, *, motors: bool, aerodynamics: bool, slew: bool,
+                   ground: bool = False) -> ca.Function:
     """One RK4 step of :func:`plant_dynamics` over ``dt`` [s] (quaternion re-normalised, rotor speeds kept
     >= 0): ``(x, u, wind, disturbance, p) -> x_next``; with ``dt`` None the step length is a sixth input ``h``
     [s] (the latency predictor's steps, :mod:`controllers.latency`)."""
-    f = plant_dynamics(n_rotors, motors=motors, aerodynamics=aerodynamics, slew=slew)
+    f = plant_dynamics(n_rotors, motors=motors, aerodynamics=aerodynamics, slew=slew, ground=ground)
     nx = f.size1_in(0)
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", f.size1_in(1))
@@ -670,6 +753,67 @@ def plant_rk4_step(n_rotors: int, dt: float | None, *, motors: bool, aerodynamic
     if dt is None:
         ins, names = [*ins, h], [*names, "h"]
     return ca.Function("plant_rk4_step", ins, [ca.vertcat(*parts)], names, ["x_next"], {"cse": True})
+
+
+class BodyWrench(NamedTuple):
+    """The body force [N] and moment about the centre of gravity [N m], both in B."""
+
+    force: np.ndarray
+    moment: np.ndarray
+
+
+@functools.lru_cache(maxsize=32)
+def _wrench_function(n: int, aerodynamics: bool, ground: bool) -> ca.Function:
+    x, omega = ca.SX.sym("x", N_QUATERNION_STATES), ca.SX.sym("omega", n)
+    wind, p = ca.SX.sym("wind", 3), ca.SX.sym("p", _parameter_size(n))
+    q = _unpack(p, n)
+    force, torque, ground_force = _body_wrench(x, omega**2, omega, None, wind, q, n, aerodynamics=aerodynamics,
+                                               ground=ground)
+    R = quaternion_to_rotation(x[3:7])
+    return ca.Function("body_wrench", [x, omega, wind, p], [force + R.T @ ground_force, torque])
+
+
+def body_wrench(airframe: Airframe, plant: PlantModel | str | None, state: Any, rotor_speeds: Any,
+                wind: Any = None, ground: Ground | float | None = None, seed: int | None = None) -> BodyWrench:
+    """The plant's body force and moment in B at one state: the code :func:`mrctrl.simulation.simulate`
+    integrates (:func:`plant_dynamics`), to check mrctrl against another simulator.
+
+    ``state``: the 13-state ``[p (E) m, q (w, x, y, z), v (E) m/s, omega (B) rad/s]``; ``rotor_speeds`` (n,) the
+    actual rotor speeds [rad/s] (>= 0); ``wind``: the air velocity in E [m/s] (None: still air); ``ground``: a
+    :class:`~mrctrl.ground.Ground` or its height [m] (contact forces and, when the plant has it, ground effect);
+    ``seed``: the dispersed vehicle drawn from that seed (None: the nominal airframe). Gravity is not included, nor
+    the reaction torque of the rotors' acceleration (it needs the commanded speeds: :func:`plant_dynamics`)."""
+    if not isinstance(airframe, Airframe):
+        raise InputError(f"airframe must be an mrctrl Airframe, got {type(airframe).__name__}")
+    model = get_plant(plant).for_airframe(airframe)
+    n = airframe.n_rotors
+    x = _finite_array("state", state, N_QUATERNION_STATES)
+    if not np.linalg.norm(x[3:7]) > 0:
+        raise InputError(f"state: the quaternion x[3:7] must not be zero, got {x[3:7].tolist()}")
+    x[3:7] /= np.linalg.norm(x[3:7])
+    omega = _finite_array("rotor_speeds [rad/s]", rotor_speeds, n)
+    if np.any(omega < 0):
+        raise InputError(f"rotor_speeds [rad/s] must be >= 0, got {omega.tolist()}")
+    w = np.zeros(3) if wind is None else _finite_array("wind [m/s]", wind, 3)
+    g = get_ground(ground)
+    if seed is None:
+        vehicle = TrueVehicle.draw(airframe, Dispersion(), 0)
+    else:
+        vehicle = model.vehicle(airframe, seed)
+    aero = model.aerodynamics
+    f = _wrench_function(n, not aero.ideal, g is not None and (g.contact or bool(aero.ground_effect)))  # type: ignore[union-attr]
+    force, moment = f(x, omega, w, parameter_vector(vehicle, model, g))
+    return BodyWrench(np.array(force).ravel(), np.array(moment).ravel())
+
+
+def _finite_array(name: str, value: Any, size: int) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be {size} numbers, got {value!r}") from exc
+    if arr.size != size or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must be {size} finite numbers, got {value!r}")
+    return arr
 
 
 # ---------------------------------------------------------------------------------------------- sensors

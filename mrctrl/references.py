@@ -1,4 +1,5 @@
-"""Reference trajectories in E (Z up): hover, step, circle, figure-eight and the lateral full-pose manoeuvre.
+"""Reference trajectories in E (Z up): hover, step, circle, figure-eight, the lateral full-pose manoeuvre, and
+take-off, landing and a mission (take-off, figure-eight, landing) from and to the ground (:mod:`mrctrl.ground`).
 
 Each reference is a frozen, validated dataclass with a ``name`` and
     ``sample(t)`` -> :class:`ReferenceSample` for t scalar or (N,) [s]: always 2-D arrays, (N, 3) per
@@ -430,6 +431,175 @@ class Lateral(Reference):
                 f"t = {self.start_time:g} s, level attitude")
 
 
+def _vertical(t: Any, start_time: float, duration: float, rise: float) -> tuple[Any, Any, Any]:
+    """Height change, vertical speed and acceleration of a minimum-jerk climb by ``rise`` [m] over ``duration``
+    [s] from ``start_time`` [s] (numpy or CasADi)."""
+    s, ds, dds = _smooth_step((t - start_time) / duration)
+    return rise * s, rise * ds / duration, rise * dds / duration**2
+
+
+@dataclass(frozen=True)
+class Takeoff(Reference):
+    """From rest on the ground at ``start`` (E, [m]: the default ground of ``mrctrl track`` is there) to hover
+    ``height`` [m] above it: a minimum-jerk climb over ``duration`` [s] beginning at ``start_time`` [s]; level,
+    ``yaw``."""
+
+    name: ClassVar[str] = "takeoff"
+    height: float = 1.0
+    duration: float = 3.0
+    start_time: float = 1.0
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "height", _positive("Takeoff.height [m]", self.height))
+        set_(self, "duration", _positive("Takeoff.duration [s]", self.duration))
+        set_(self, "start_time", _positive("Takeoff.start_time [s]", self.start_time, allow_zero=True))
+        set_(self, "start", _vector3("Takeoff.start [m]", self.start))
+        _check_yaw(self)
+
+    @property
+    def ground_level(self) -> float:
+        """The height of the ground the vehicle starts on [m] in E."""
+        return self.start[2]
+
+    def _translation(self, t: Any) -> tuple[Any, Any, Any]:
+        xp = namespace(t)
+        zero = xp.zeros_like(t)
+        dz, vz, az = _vertical(t, self.start_time, self.duration, self.height)
+        x, y, z = self.start
+        return xp.columns(zero + x, zero + y, z + dz), xp.columns(zero, zero, vz), xp.columns(zero, zero, az)
+
+    @property
+    def suggested_duration(self) -> float:
+        return self.start_time + self.duration + 2.0
+
+    def describe(self) -> str:
+        """A one-line description of the reference for reports."""
+        return (f"take-off from ({self.start[0]:g}, {self.start[1]:g}, {self.start[2]:g}) m to {self.height:g} m "
+                f"in {self.duration:g} s from t = {self.start_time:g} s")
+
+
+LANDING_SINK: float = 0.05
+"""How far below the ground [m] the landing references aim, so that the vehicle settles on it instead of
+hovering just above (a touchdown at about 0.1 m/s with the defaults; an autopilot's land detector would then cut
+the motors)."""
+
+
+@dataclass(frozen=True)
+class Land(Reference):
+    """From hover at ``start`` (E, [m]) down to rest on the ground ``height`` [m] below it: a minimum-jerk descent
+    over ``duration`` [s] beginning at ``start_time`` [s] to :data:`LANDING_SINK` below the ground (module
+    docstring of :mod:`mrctrl.ground`); level, ``yaw``."""
+
+    name: ClassVar[str] = "land"
+    height: float = 1.0
+    duration: float = 4.0
+    start_time: float = 1.0
+    start: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "height", _positive("Land.height [m]", self.height))
+        set_(self, "duration", _positive("Land.duration [s]", self.duration))
+        set_(self, "start_time", _positive("Land.start_time [s]", self.start_time, allow_zero=True))
+        set_(self, "start", _vector3("Land.start [m]", self.start))
+        _check_yaw(self)
+
+    @property
+    def ground_level(self) -> float:
+        """The height of the ground it lands on [m] in E."""
+        return self.start[2] - self.height
+
+    def _translation(self, t: Any) -> tuple[Any, Any, Any]:
+        xp = namespace(t)
+        zero = xp.zeros_like(t)
+        dz, vz, az = _vertical(t, self.start_time, self.duration, -(self.height + LANDING_SINK))
+        x, y, z = self.start
+        return xp.columns(zero + x, zero + y, z + dz), xp.columns(zero, zero, vz), xp.columns(zero, zero, az)
+
+    @property
+    def suggested_duration(self) -> float:
+        return self.start_time + self.duration + 2.0
+
+    def describe(self) -> str:
+        """A one-line description of the reference for reports."""
+        return (f"landing from ({self.start[0]:g}, {self.start[1]:g}, {self.start[2]:g}) m to the ground "
+                f"{self.height:g} m below in {self.duration:g} s from t = {self.start_time:g} s")
+
+
+@dataclass(frozen=True)
+class Mission(Reference):
+    """Take-off, figure-eight, landing: from rest on the ground at ``start`` (E, [m]) a minimum-jerk climb to
+    ``height`` [m] over ``climb`` [s] from t = 1 s; after 1 s of hover, ``laps`` figure-eights of ``size_x`` by
+    ``size_y`` [m] around the point above the start, one per ``period`` [s], whose phase rate ramps up and down
+    over ``ramp`` [s] (at rest at both ends); after 1 s of hover, a minimum-jerk descent over ``descent`` [s] to
+    :data:`LANDING_SINK` below the ground; level, ``yaw``."""
+
+    name: ClassVar[str] = "mission"
+    height: float = 1.0
+    climb: float = 3.0
+    size_x: float = 2.0
+    size_y: float = 1.0
+    period: float = 10.0
+    laps: int = 1
+    ramp: float = 2.0
+    descent: float = 4.0
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        for name in ("height", "climb", "size_x", "size_y", "period", "ramp", "descent"):
+            set_(self, name, _positive(f"Mission.{name}", getattr(self, name)))
+        if isinstance(self.laps, bool) or not isinstance(self.laps, (int, np.integer)) or self.laps < 1:
+            raise InputError(f"Mission.laps must be an integer >= 1, got {self.laps!r}")
+        set_(self, "start", _vector3("Mission.start [m]", self.start))
+        _check_yaw(self)
+
+    @property
+    def ground_level(self) -> float:
+        """The height of the ground it starts and lands on [m] in E."""
+        return self.start[2]
+
+    @property
+    def _times(self) -> tuple[float, float, float]:
+        """(start of the figure-eights, their length, start of the descent) [s]."""
+        eight = 1.0 + self.climb + 1.0
+        length = self.laps * self.period + self.ramp
+        return eight, length, eight + length + 1.0
+
+    def _translation(self, t: Any) -> tuple[Any, Any, Any]:
+        xp = namespace(t)
+        zero = xp.zeros_like(t)
+        eight, length, descent = self._times
+        up = _vertical(t, 1.0, self.climb, self.height)
+        down = _vertical(t, descent, self.descent, -(self.height + LANDING_SINK))
+        rate = 2.0 * np.pi / self.period
+        phi_a, dphi_a, ddphi_a = _ramped_phase(t - eight, rate, self.ramp)
+        phi_b, dphi_b, ddphi_b = _ramped_phase(t - eight - length + self.ramp, rate, self.ramp)
+        phi, dphi, ddphi = phi_a - phi_b, dphi_a - dphi_b, ddphi_a - ddphi_b  # the rate ramps up, then down
+        ax, ay = 0.5 * self.size_x, 0.5 * self.size_y
+        s1, c1, s2, c2 = xp.sin(phi), xp.cos(phi), xp.sin(2 * phi), xp.cos(2 * phi)
+        x0, y0, z0 = self.start
+        p = xp.columns(x0 + ax * s1, y0 + ay * s2, z0 + up[0] + down[0])
+        v = xp.columns(ax * c1 * dphi, 2 * ay * c2 * dphi, zero + up[1] + down[1])
+        a = xp.columns(ax * (c1 * ddphi - s1 * dphi**2), ay * (2 * c2 * ddphi - 4 * s2 * dphi**2),
+                       zero + up[2] + down[2])
+        return p, v, a
+
+    @property
+    def suggested_duration(self) -> float:
+        return self._times[2] + self.descent + 2.0
+
+    def describe(self) -> str:
+        """A one-line description of the reference for reports."""
+        return (f"mission: take-off to {self.height:g} m, {self.laps} figure-eight(s) {self.size_x:g} x "
+                f"{self.size_y:g} m of {self.period:g} s, landing")
+
+
 def _stack_states(position: Any, velocity: Any, euler: Any, euler_rate: Any) -> Any:
     """The (M, 12) Euler states [position, euler, velocity, body rates] of stacked signals (M, 3)."""
     xp = namespace(position, velocity, euler, euler_rate)
@@ -482,6 +652,9 @@ REFERENCES: dict[str, type[Reference]] = {
     "circle": Circle,
     "figure8": FigureEight,
     "lateral": Lateral,
+    "takeoff": Takeoff,
+    "land": Land,
+    "mission": Mission,
 }
 """Reference classes by name (the names of ``mrctrl track --trajectory``)."""
 
@@ -506,6 +679,7 @@ def get_reference(name: str, **kwargs: Any) -> Reference:
 
 __all__ = [
     "Reference", "ReferencePoint", "ReferenceSample", "Hover", "Step", "Circle", "FigureEight", "Lateral",
+    "Takeoff", "Land", "Mission", "LANDING_SINK",
     "REFERENCES", "ALIASES", "get_reference", "reference_states", "has_symbolic_form",
     "symbolic_reference_states",
 ]

@@ -61,6 +61,7 @@ from .conventions import (
     rpm_to_rad_s,
 )
 from .errors import InputError
+from .ground import Ground, GroundCheck, get_ground
 from .model import build_model
 from .plant import (
     Delay,
@@ -69,6 +70,7 @@ from .plant import (
     Sensors,
     TrueVehicle,
     get_plant,
+    parameter_slices,
     parameter_vector,
     parse_delay,
     plant_rk4_step,
@@ -76,9 +78,10 @@ from .plant import (
 from .progress import progress as progress_bar
 from .protocols import CompiledController, Controller, WindField
 from .results import Result, Severity, Status
-from .validation import finite, positive
+from .validation import positive
 
 _BLOCK = 1000  # plant steps per compiled call
+_BATTERY_BLOCK = 10  # plant steps of an open-loop run with a battery over which its voltage is held
 MAX_SAMPLES: int = 10_000_000
 """Most plant samples one run may store (about 2 GB of states, inputs and wind); longer runs are refused."""
 
@@ -91,6 +94,8 @@ class ExitStatus(Status):
     NON_FINITE = ("non_finite", Severity.FAILED)  # a state became NaN/inf
     DIVERGED = ("diverged", Severity.FAILED)  # position or body rate beyond the divergence bounds
     CONTROLLER_ERROR = ("controller_error", Severity.FAILED)  # the controller raised or returned a bad command
+    LANDED = ("landed", Severity.OK)  # completed, resting on the ground after soft touchdowns (mrctrl.ground)
+    BATTERY_EMPTY = ("battery_empty", Severity.FAILED)  # the battery reached its cut-off voltage (mrctrl.battery)
 
 
 @dataclass(frozen=True)
@@ -147,8 +152,10 @@ class SimulationResult(Result):
         late solve was dropped), late (the solve took longer than the period, with ``delay="measured"``);
         plant: the :class:`~mrctrl.plant.PlantModel`; vehicle: the true (dispersed) vehicle or None when it is
         the nominal airframe; delay: the :class:`~mrctrl.plant.Delay`; failures: the rotor failures; ground: the
-        ground plane's height in E [m] or None; loop: how the controller ran: ``"python"`` (one Python call per
-        control step), ``"compiled"`` (blocks of control periods in one compiled call, :mod:`mrctrl.closed_loop`;
+        :class:`~mrctrl.ground.Ground` or None; state_of_charge, battery_voltage: (N,) the battery's state of charge
+        and terminal voltage [V] (:mod:`mrctrl.battery`; None without a battery); loop: how the controller ran:
+        ``"python"`` (one Python call per control step), ``"compiled"`` (blocks of control periods in one
+        compiled call, :mod:`mrctrl.closed_loop`;
         ``solve_time`` and ``wall_time`` in the log are then the block's divided by its control steps, plant
         steps included) or ``"open"`` (an rpm schedule);
         loop_note: why the Python loop ran for a controller (empty when the compiled loop ran).
@@ -169,7 +176,9 @@ class SimulationResult(Result):
     vehicle: TrueVehicle | None = None
     delay: Delay = field(default_factory=Delay)
     failures: tuple[RotorFailureEvent, ...] = ()
-    ground: float | None = None
+    ground: Ground | None = None
+    state_of_charge: np.ndarray | None = None
+    battery_voltage: np.ndarray | None = None
     loop: str = "python"
     loop_note: str = ""
     _dict_fields: ClassVar[tuple[str, ...]] = ("status", "message", "method", "wall_time", "loop")
@@ -343,23 +352,28 @@ def _compiled_block(airframe: Airframe, dt: float, k: int) -> ca.Function:
 
 
 @functools.lru_cache(maxsize=256)
-def _compiled_plant_block(n: int, dt: float, k: int, motors: bool, aerodynamics: bool, slew: bool) -> ca.Function:
+def _compiled_plant_block(n: int, dt: float, k: int, motors: bool, aerodynamics: bool, slew: bool, ground: bool
+                          ) -> ca.Function:
     """k RK4 steps of the parametric plant (:func:`mrctrl.plant.plant_rk4_step`) in one compiled Function:
     ``(x0, U (n, k), W (3, k), D (6, k), p) -> X (nx, k)``; one library serves every dispersed vehicle."""
-    step = plant_rk4_step(n, dt, motors=motors, aerodynamics=aerodynamics, slew=slew)
+    step = plant_rk4_step(n, dt, motors=motors, aerodynamics=aerodynamics, slew=slew, ground=ground)
     acc = step.mapaccum(f"plant_acc_{k}", k)
     x0 = ca.MX.sym("x0", step.size1_in(0))
     U, W, D = ca.MX.sym("U", n, k), ca.MX.sym("W", 3, k), ca.MX.sym("D", 6, k)
     p = ca.MX.sym("p", step.size1_in(4))
     X = acc(x0, U, W, D, ca.repmat(p, 1, k))
-    name = f"plant_block_{n}_{k}_{int(motors)}{int(aerodynamics)}{int(slew)}"
+    name = f"plant_block_{n}_{k}_{int(motors)}{int(aerodynamics)}{int(slew)}{int(ground)}"
     return compile_function(ca.Function(name, [x0, U, W, D, p], [X]))
 
 
 class _Integrator:
-    """Steps the plant over blocks of ``dt`` with inputs given per step (compiled once per block size)."""
+    """Steps the plant over blocks of ``dt`` with inputs given per step (compiled once per block size). With a
+    ground, a block is first integrated without the plant's ground terms and kept when the vehicle stayed far
+    enough from the ground for them to be exactly zero (:meth:`mrctrl.ground.GroundCheck.far`); else, and until
+    the vehicle is far again, with them."""
 
-    def __init__(self, airframe: Airframe, dt: float, method: str, plant: PlantModel, vehicle: TrueVehicle | None):
+    def __init__(self, airframe: Airframe, dt: float, method: str, plant: PlantModel, vehicle: TrueVehicle | None,
+                 ground: Ground | None = None, ground_check: GroundCheck | None = None):
         self.airframe = airframe
         self.dt = dt
         self.method = method
@@ -367,9 +381,13 @@ class _Integrator:
         self.nominal = vehicle is None
         self.motors = not plant.motors.ideal
         self.nx = N_QUATERNION_STATES + (airframe.n_rotors if self.motors else 0)
-        self.params = None if vehicle is None else parameter_vector(vehicle, plant)
-        self._flags = (self.motors, not plant.aerodynamics.ideal, plant.motors.slew_limit is not None)
-        self._blocks: dict[int, tuple[ca.Function, Any, Any]] = {}
+        self.params = None if vehicle is None else parameter_vector(vehicle, plant, ground)
+        on_ground = ground is not None and (ground.contact or bool(plant.aerodynamics.ground_effect))
+        self._flags = (self.motors, not plant.aerodynamics.ideal, plant.motors.slew_limit is not None, on_ground)
+        self._check = ground_check if on_ground else None
+        self._hubs = vehicle.positions if vehicle is not None else airframe.positions
+        self.near = False  # the ground terms were needed in the last block
+        self._blocks: dict[tuple[int, bool], tuple[ca.Function, Any, Any]] = {}
         if method == "cvodes":
             n = airframe.n_rotors
             x = ca.SX.sym("x", self.nx)
@@ -379,48 +397,74 @@ class _Integrator:
             else:
                 from .plant import plant_dynamics
 
-                f = plant_dynamics(n, motors=self._flags[0], aerodynamics=self._flags[1], slew=self._flags[2])
+                f = plant_dynamics(n, motors=self._flags[0], aerodynamics=self._flags[1], slew=self._flags[2],
+                                   ground=self._flags[3])
                 ode = f(x, pp[:n], pp[n:n + 3], pp[n + 3:], ca.DM(self.params))
             self._cvodes = ca.integrator("plant", "cvodes", {"x": x, "p": pp, "ode": ode}, 0.0, dt,
                                          {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 100000})
 
-    def plant_step(self) -> PlantStep:
+    @property
+    def has_ground(self) -> bool:
+        """Whether the plant has ground terms (contact or ground effect)."""
+        return self._check is not None
+
+    def far(self, x0: np.ndarray, xs: np.ndarray) -> bool:
+        """Whether the ground terms were exactly zero from ``x0`` through the states ``xs``."""
+        assert self._check is not None
+        both = np.vstack([x0[None, :N_QUATERNION_STATES], xs[:, :N_QUATERNION_STATES]])
+        radius = self.airframe.propeller_radius if self.plant.aerodynamics.ground_effect else 0.0
+        return self._check.far(both, self._hubs, radius, self.dt)
+
+    def plant_step(self, ground: bool | None = None) -> PlantStep:
         """The RK4 step Function the blocks are made of, for a compiled closed loop
-        (:mod:`mrctrl.closed_loop`)."""
+        (:mod:`mrctrl.closed_loop`); ``ground`` False: without the ground terms (None: the plant's own)."""
         if self.nominal:
             step = build_model(self.airframe).rk4_step(self.dt)
             return PlantStep(step, False, False, ("model", self.airframe, self.dt))
-        step = plant_rk4_step(self.airframe.n_rotors, self.dt, motors=self._flags[0], aerodynamics=self._flags[1],
-                              slew=self._flags[2])
-        return PlantStep(step, True, self.motors, ("plant", self.airframe.n_rotors, self.dt, *self._flags))
+        flags = (*self._flags[:3], self._flags[3] if ground is None else bool(ground) and self._flags[3])
+        step = plant_rk4_step(self.airframe.n_rotors, self.dt, motors=flags[0], aerodynamics=flags[1],
+                              slew=flags[2], ground=flags[3])
+        return PlantStep(step, True, self.motors, ("plant", self.airframe.n_rotors, self.dt, *flags))
 
-    def block(self, k: int) -> tuple[ca.Function, Any, Any]:
-        """The compiled k-step Function with its call buffer. The tuple keeps the Function alive for as
-        long as the buffer is used (a buffer does not own its Function)."""
-        if k not in self._blocks:
+    def block(self, k: int, ground: bool | None = None) -> tuple[ca.Function, Any, Any]:
+        """The compiled k-step Function with its call buffer (``ground`` as in :meth:`plant_step`). The tuple
+        keeps the Function alive for as long as the buffer is used (a buffer does not own its Function)."""
+        g = self._flags[3] if ground is None else bool(ground) and self._flags[3]
+        if (k, g) not in self._blocks:
             if self.nominal:
                 f = _compiled_block(self.airframe, self.dt, k)
             else:
-                f = _compiled_plant_block(self.airframe.n_rotors, self.dt, k, *self._flags)
+                f = _compiled_plant_block(self.airframe.n_rotors, self.dt, k, *self._flags[:3], g)
             buf, trigger = f.buffer()
-            self._blocks[k] = (f, buf, trigger)
-        return self._blocks[k]
+            self._blocks[k, g] = (f, buf, trigger)
+        return self._blocks[k, g]
+
+    def _run_block(self, k: int, ground: bool, args: list[np.ndarray]) -> np.ndarray:
+        _f, buf, trigger = self.block(k, ground)
+        out = np.empty((k, self.nx))
+        for i, a in enumerate(args):
+            buf.set_arg(i, memoryview(a))
+        buf.set_res(0, memoryview(out))
+        trigger()
+        return out
 
     def run(self, x0: np.ndarray, u: np.ndarray, wind: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """States after each of the k steps, (k, nx); inputs u (k, n), wind (k, 3), dist (k, 6)."""
         k = u.shape[0]
         if self.method == "rk4":
-            _f, buf, trigger = self.block(k)
             # CasADi is column-major: a C-ordered (k, m) array is the (m, k) matrix it expects.
             args = [np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(u, dtype=float),
                     np.ascontiguousarray(wind, dtype=float), np.ascontiguousarray(dist, dtype=float)]
             if not self.nominal:
                 args.append(np.ascontiguousarray(self.params, dtype=float))
-            out = np.empty((k, self.nx))
-            for i, a in enumerate(args):
-                buf.set_arg(i, memoryview(a))
-            buf.set_res(0, memoryview(out))
-            trigger()
+            if not self.has_ground:
+                return self._run_block(k, False, args)
+            if not self.near:
+                out = self._run_block(k, False, args)
+                if self.far(x0, out):
+                    return out
+            out = self._run_block(k, True, args)
+            self.near = not self.far(x0, out)
             return out
         xs = np.empty((k, self.nx))
         x = x0
@@ -447,6 +491,12 @@ class _Integrator:
             out[a:b] = xs[:b - a]
             x = out[b - 1]
         return out
+
+
+def _filled(values: np.ndarray) -> np.ndarray:
+    """``values`` with each NaN replaced by the last value before it."""
+    index = np.where(np.isnan(values), 0, np.arange(values.size))
+    return values[np.maximum.accumulate(index)]
 
 
 def _padded(arr: np.ndarray, a: int, b: int, size: int) -> np.ndarray:
@@ -499,8 +549,10 @@ def _disturbance_on(disturbance: Any, t: np.ndarray) -> np.ndarray:
     return d
 
 
-def _bad_index(xs: np.ndarray, max_position: float, max_rate: float, ground: float | None
-               ) -> tuple[int, ExitStatus | None]:
+def _bad_index(xs: np.ndarray, max_position: float, max_rate: float, ground: GroundCheck | None,
+               previous: np.ndarray | None = None) -> tuple[int, ExitStatus | None]:
+    """(index of the first bad state of ``xs``, why) or (-1, None); ``previous``: the state before ``xs[0]`` (for
+    the ground's touchdown rule; None: the first state)."""
     finite_rows = np.all(np.isfinite(xs), axis=1)
     checks = []
     if not finite_rows.all():
@@ -510,15 +562,24 @@ def _bad_index(xs: np.ndarray, max_position: float, max_rate: float, ground: flo
     if big.any():
         checks.append((int(np.argmax(big)), ExitStatus.DIVERGED))
     if ground is not None:
-        below = finite_rows & (x[:, 2] < ground)
-        if below.any():
-            checks.append((int(np.argmax(below)), ExitStatus.CRASHED))
+        k, reason = ground.first_crash(x, x[0] if previous is None else previous[:N_QUATERNION_STATES])
+        if k >= 0:
+            checks.append((k, ExitStatus.CRASHED))
+            ground.last_reason = reason
     if not checks:
         return -1, None
     return min(checks, key=lambda c: c[0])
 
 
-def _all_good(xs: np.ndarray, max_position: float, max_rate: float, ground: float | None) -> bool:
+def _end_message(why: ExitStatus, t_bad: float, ground: GroundCheck | None) -> str:
+    """The message of a run that ended badly at ``t_bad`` [s] (a crash says what the ground rule saw)."""
+    text = f"{why.value} at t = {t_bad:.4g} s"
+    if why is ExitStatus.CRASHED and ground is not None and ground.last_reason:
+        text += f": {ground.last_reason}"
+    return text
+
+
+def _all_good(xs: np.ndarray, max_position: float, max_rate: float, ground: GroundCheck | None) -> bool:
     """True when :func:`_bad_index` would find nothing (a few reductions; False may be a false alarm, e.g. a
     finite sum that overflowed, which _bad_index then settles)."""
     total = float(xs.sum())
@@ -526,7 +587,7 @@ def _all_good(xs: np.ndarray, max_position: float, max_rate: float, ground: floa
         return False
     if float(np.abs(xs[:, Q_POS]).max()) > max_position or float(np.abs(xs[:, Q_RATES]).max()) > max_rate:
         return False
-    return ground is None or float(xs[:, 2].min()) >= ground
+    return ground is None or ground.clear(xs)
 
 
 def _command(out: Any, n: int) -> tuple[np.ndarray | None, str]:
@@ -583,6 +644,8 @@ def _compiled_law(controller: Any, loop: str, method: str, plant: PlantModel, de
         reasons.append("delay 'measured' needs each control step's own CPU time")
     if events:
         reasons.append("rotor failures mid-flight run in Python")
+    if plant.battery is not None:
+        reasons.append("the battery's charge is integrated in Python")
     if reasons:
         return None, "; ".join(reasons)
     try:
@@ -596,14 +659,15 @@ def _compiled_law(controller: Any, loop: str, method: str, plant: PlantModel, de
     return law, ""
 
 
-def _block_runner(law: CompiledLaw, integ: _Integrator, lo: np.ndarray, hi: np.ndarray, per: int, delay: int
-                  ) -> BlockRunner:
-    """The compiled block of ``law`` on this plant (built, compiled or loaded) with its call buffer."""
+def _block_runner(law: CompiledLaw, integ: _Integrator, lo: np.ndarray, hi: np.ndarray, per: int, delay: int,
+                  ground: bool = False) -> BlockRunner:
+    """The compiled block of ``law`` on this plant (built, compiled or loaded) with its call buffer; ``ground``:
+    with the plant's ground terms (:class:`_Integrator`)."""
     n = lo.size
     if law.n_rotors != n:
         raise InputError(f"the controller's compiled law commands {law.n_rotors} rotors; the airframe has {n}")
     m = max(1, -(-_BLOCK // per))  # control periods per compiled call
-    f = block_function(law, integ.plant_step(), lo, hi, per, m, delay)
+    f = block_function(law, integ.plant_step(ground), lo, hi, per, m, delay)
     params = np.zeros(0) if integ.params is None else np.asarray(integ.params, dtype=float)
     runner = BlockRunner(f, integ.nx, law.n_state, law.n_reference, n, law.n_diagnostics, per, m, params.size,
                          delay_line_size(n, per, delay))
@@ -611,19 +675,59 @@ def _block_runner(law: CompiledLaw, integ: _Integrator, lo: np.ndarray, hi: np.n
     return runner
 
 
-def _run_compiled(law: CompiledLaw, runner: BlockRunner, integ: _Integrator, states: np.ndarray,
+@dataclass(frozen=True)
+class _BlockInputs:
+    """The inputs of one compiled closed-loop block (:func:`_run_compiled`): the plant state, the delay line and
+    the controller state at its start, its control instants and reference rows (padded to the block's size with
+    the last ones), the first block's init flags (else None), the wind and disturbance of its plant steps."""
+
+    state: np.ndarray
+    line: np.ndarray
+    c: np.ndarray
+    instants: np.ndarray
+    period: float
+    rows: np.ndarray
+    init: tuple[float, float] | None
+    wind: np.ndarray
+    dist: np.ndarray
+
+    def call(self, runner: BlockRunner) -> tuple[int, float, float]:
+        """Fill ``runner``'s buffers and call it: (return code, CPU and wall time per control step [s])."""
+        count, ks, m = self.instants.size, self.wind.shape[0], runner.m
+        nx = self.state.size
+        runner.z0[:nx] = self.state
+        runner.z0[nx:] = self.line
+        runner.c0[:self.c.size] = self.c
+        runner.T[:count] = self.instants
+        runner.T[count:] = self.instants[-1] + self.period * np.arange(1, m - count + 1)
+        nr = self.rows.shape[1]
+        runner.R[:count, :nr] = self.rows
+        runner.R[count:, :nr] = self.rows[-1]
+        runner.init[:] = 0.0
+        if self.init is not None:
+            runner.init[0] = self.init
+        runner.W[:ks] = self.wind
+        runner.W[ks:] = self.wind[-1]
+        runner.D[:ks] = self.dist
+        runner.D[ks:] = self.dist[-1]
+        start, cpu = time.perf_counter(), time.thread_time()
+        returned = runner()
+        return returned, (time.thread_time() - cpu) / count, (time.perf_counter() - start) / count
+
+
+def _run_compiled(law: CompiledLaw, runners: Callable[[bool], BlockRunner], integ: _Integrator, states: np.ndarray,
                   inputs: np.ndarray, t: np.ndarray, wind_grid: np.ndarray, dist_grid: np.ndarray, per: int,
                   steps: int, delay: int, start_speeds: bool,
-                  bounds: tuple[float, float, float | None], log: list[dict[str, Any]], bar: Any
+                  bounds: tuple[float, float, GroundCheck | None], log: list[dict[str, Any]], bar: Any
                   ) -> tuple[ExitStatus, str, int, np.ndarray]:
     """The closed loop in compiled blocks (:mod:`mrctrl.closed_loop`), filling ``states``, ``inputs`` and
     ``log`` as the Python loop does (``delay``: plant steps between a control instant and its command reaching
     the motors); returns (status, message ("" when completed), last kept index, the controller state after the
     last executed control step)."""
     periods = -(-steps // per)  # control steps of the run (the last period may be cut short)
-    m = runner.m
-    nx, nl = integ.nx, runner.z0.size - integ.nx
-    nr = law.n_reference
+    first = runners(False)
+    m = first.m
+    nx, nl = integ.nx, first.z0.size - integ.nx
     dt = float(t[1] - t[0]) if steps else 0.0
     instants = t[np.arange(periods) * per]
     applied_at = [((i * per + delay) * dt) for i in range(periods)]  # as the Python loop computes it
@@ -632,28 +736,27 @@ def _run_compiled(law: CompiledLaw, runner: BlockRunner, integ: _Integrator, sta
     line = np.zeros(nl)
     statuses = (*law.statuses, ("unknown", True))  # the last: a code outside the law's table
     max_position, max_rate, ground = bounds
+    near = False
     j = 0
     while j < periods:
         count = min(m, periods - j)
         k0 = j * per
         ks = min(m * per, steps - k0)  # plant steps of this block that belong to the run
-        runner.z0[:nx] = states[k0]
-        runner.z0[nx:] = line
-        runner.c0[:c.size] = c
-        runner.T[:count] = instants[j:j + count]
-        runner.T[count:] = instants[j + count - 1] + per * dt * np.arange(1, m - count + 1)
-        runner.R[:count, :nr] = rows[j:j + count]
-        runner.R[count:, :nr] = rows[j + count - 1]
-        runner.init[:] = 0.0
-        if j == 0:
-            runner.init[0] = (1.0, 1.0 if start_speeds else 0.0)
-        runner.W[:ks] = wind_grid[k0:k0 + ks]
-        runner.W[ks:] = wind_grid[k0 + ks - 1]
-        runner.D[:ks] = dist_grid[k0:k0 + ks]
-        runner.D[ks:] = dist_grid[k0 + ks - 1]
-        start, cpu = time.perf_counter(), time.thread_time()
-        returned = runner()
-        solve, wall = (time.thread_time() - cpu) / count, (time.perf_counter() - start) / count
+
+        block = _BlockInputs(states[k0], line, c, instants[j:j + count], per * dt, rows[j:j + count],
+                             (1.0, 1.0 if start_speeds else 0.0) if j == 0 else None, wind_grid[k0:k0 + ks],
+                             dist_grid[k0:k0 + ks])
+        runner = runners(near)
+        returned, solve, wall = block.call(runner)
+        if integ.has_ground and returned == 0:
+            # without the ground terms first; again with them when the vehicle came near the ground
+            far = integ.far(states[k0], runner.X[:ks])
+            if not near and not far:
+                runner = runners(True)
+                returned, solve2, wall2 = block.call(runner)
+                solve, wall = solve + solve2, wall + wall2
+                far = integ.far(states[k0], runner.X[:ks])
+            near = not far
         if returned != 0:  # the outputs are not to be trusted: end the run where the block began, said
             return (ExitStatus.CONTROLLER_ERROR, f"the compiled closed loop failed (return code {returned}) in the "
                     f"block starting at t = {instants[j]:.4g} s", k0, c)
@@ -665,7 +768,7 @@ def _run_compiled(law: CompiledLaw, runner: BlockRunner, integ: _Integrator, sta
         good_u = np.all(np.isfinite(U), axis=1)
         q_u = int(np.argmin(good_u)) if not good_u.all() else count
         bad, why = (-1, None) if _all_good(xs, max_position, max_rate, ground) else \
-            _bad_index(xs, max_position, max_rate, ground)
+            _bad_index(xs, max_position, max_rate, ground, states[k0])
         q_x = bad // per if why is not None else count
         error = q_u < count and q_u <= q_x
         logged = q_u + 1 if error else (q_x + 1 if why is not None else count)
@@ -690,7 +793,7 @@ def _run_compiled(law: CompiledLaw, runner: BlockRunner, integ: _Integrator, sta
             states[k0 + 1:k0 + bad + 2] = xs[:bad + 1]
             kept = min((q_x + 1) * per, ks)
             inputs[k0:k0 + kept] = applied[:kept]
-            return why, f"{why.value} at t = {t[k0 + bad + 1]:.4g} s", \
+            return why, _end_message(why, float(t[k0 + bad + 1]), ground), \
                 k0 + bad + (0 if why is ExitStatus.NON_FINITE else 1), runner.c[q_x][:c.size].copy()
         states[k0 + 1:k0 + ks + 1] = xs
         inputs[k0:k0 + ks] = applied[:ks]
@@ -730,7 +833,7 @@ def simulate(
     plant: PlantModel | str | None = None,
     delay: Delay | str | float | None = None,
     failures: Sequence[RotorFailureEvent] = (),
-    ground: float | None = None,
+    ground: Ground | float | None = None,
     seed: int = 0,
     progress: bool = False,
     max_position: float = 1e4,
@@ -787,7 +890,7 @@ def simulate(
             raise InputError(f"failures must be RotorFailureEvent objects, got {ev!r}")
         if ev.motor > n:
             raise InputError(f"failure of motor {ev.motor}: this airframe has motors 1..{n}")
-    ground_z = None if ground is None else finite("ground [m]", ground)
+    ground_model = get_ground(ground)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed must be an integer >= 0, got {seed!r}")
     max_position, max_rate = positive("max_position [m]", max_position), positive("max_rate [rad/s]", max_rate)
@@ -814,8 +917,20 @@ def simulate(
         raise InputError(f"wind.velocity(t) must return finite (N, 3) values, got shape {wind_grid.shape}")
     dist_grid = _disturbance_on(disturbance, t)
     lo, hi = airframe.rotor_limits()
-    vehicle = None if plant_model.model_ideal else plant_model.vehicle(airframe, seed)
-    integ = _Integrator(airframe, dt, method, plant_model, vehicle)
+    # the ground's contact forces and ground effect are terms of the parametric plant: it then flies the nominal
+    # vehicle when nothing is dispersed
+    on_ground = ground_model is not None and (ground_model.contact or bool(plant_model.aerodynamics.ground_effect))
+    vehicle = None if plant_model.model_ideal and not on_ground else plant_model.vehicle(airframe, seed)
+    if plant_model.battery is not None and method != "rk4":
+        raise InputError("a plant with a battery needs method='rk4' (its voltage scales the compiled plant's "
+                         "coefficients block by block)")
+    ground_check = None
+    if ground_model is not None:
+        body = vehicle if vehicle is not None else TrueVehicle.draw(airframe, plant_model.dispersion, seed)
+        feet = ground_model.feet(body.positions)
+        ground_model.check_step(dt, body.mass, body.inertia, feet)
+        ground_check = GroundCheck(ground_model, feet)
+    integ = _Integrator(airframe, dt, method, plant_model, vehicle, ground_model, ground_check)
     sensors = Sensors(plant_model.sensors, seed)
     nx = integ.nx
     states = np.empty((steps + 1, nx))
@@ -835,7 +950,12 @@ def simulate(
     delay_steps = int(math.ceil(delay_model.seconds / dt - 1e-9)) if delay_model.kind == "fixed" else 0
     if law is not None:
         try:
-            runner = _block_runner(law, integ, lo, hi, per, delay_steps)
+            built = {False: _block_runner(law, integ, lo, hi, per, delay_steps, False)}
+
+            def runners(ground: bool) -> BlockRunner:
+                if ground not in built:  # built when the vehicle first comes near the ground
+                    built[ground] = _block_runner(law, integ, lo, hi, per, delay_steps, True)
+                return built[ground]
         except Exception as exc:  # noqa: BLE001 - a law the code generator refuses: the Python loop, said
             law, loop_note = None, f"the compiled closed loop could not be built ({type(exc).__name__}: {exc})"
     if loop == "compiled" and law is None:
@@ -880,13 +1000,54 @@ def simulate(
                     if k_f <= a:
                         x_a[N_QUATERNION_STATES + i] = 0.0
                 states[a] = x_a  # the failure instant shows the rotor stopped
+            if battery is not None:
+                battery_before(a, x_a, u_blk[a - k0:b - k0])
             xs = integ.run_chunked(x_a, u_blk[a - k0:b - k0], wind_grid[a:b], dist_grid[a:b], chunk)
-            bad, why = _bad_index(xs, max_position, max_rate, ground_z)
+            bad, why = _bad_index(xs, max_position, max_rate, ground_check, x_a)
+            if battery is not None:
+                empty = battery_after(a, xs, u_blk[a - k0:b - k0])
+                if empty >= 0 and (why is None or empty < bad):
+                    bad, why = empty, ExitStatus.BATTERY_EMPTY
             if why is not None:
                 states[a + 1:a + 1 + bad + 1] = xs[:bad + 1]
                 return a + bad + (0 if why is ExitStatus.NON_FINITE else 1), why, float(t[a + bad + 1])
             states[a + 1:b + 1] = xs
         return k_end, None, 0.0
+
+    battery = plant_model.battery
+    charge = volts = None
+    if battery is not None:
+        charge, volts = np.full(steps + 1, np.nan), np.full(steps + 1, np.nan)
+        charge[0] = battery.initial_charge
+        d_true = vehicle.drag_coefficients if vehicle is not None else np.full(n, airframe.drag_coefficient)
+        scale_at = parameter_slices(n)["battery_scale"].start
+        held_voltage = [math.nan]
+
+        def speeds_of(x_first: np.ndarray, xs_or_none: np.ndarray | None, u_rows: np.ndarray) -> np.ndarray:
+            """The rotor speeds during each step: the motors' state at its start, else sqrt of the command."""
+            if not motors:
+                return np.sqrt(np.maximum(u_rows, 0.0))
+            rows = [x_first[None, N_QUATERNION_STATES:N_QUATERNION_STATES + n]]
+            if xs_or_none is not None and u_rows.shape[0] > 1:
+                rows.append(xs_or_none[:u_rows.shape[0] - 1, N_QUATERNION_STATES:N_QUATERNION_STATES + n])
+            return np.vstack(rows)
+
+        def battery_before(a: int, x_a: np.ndarray, u_rows: np.ndarray) -> None:
+            """Hold the terminal voltage at the start of steps a.. and scale the plant's b and d with it."""
+            load = battery.load(d_true, speeds_of(x_a, None, u_rows[:1]))[0]
+            held_voltage[0] = float(battery.terminal_voltage(charge[a], load))
+            volts[a] = held_voltage[0]
+            integ.params[scale_at] = (held_voltage[0] / battery.nominal_voltage) ** 2
+
+        def battery_after(a: int, xs: np.ndarray, u_rows: np.ndarray) -> int:
+            """The charge and voltage after each step; the index of the first state at the cut-off, or -1."""
+            load = battery.load(d_true, speeds_of(states[a], xs, u_rows))
+            current = held_voltage[0] * load  # A, each step at the held voltage
+            charge[a + 1:a + 1 + xs.shape[0]] = charge[a] - np.cumsum(current) * dt / (3600.0 * battery.capacity)
+            after = np.append(load[1:], load[-1])
+            volts[a + 1:a + 1 + xs.shape[0]] = battery.terminal_voltage(charge[a + 1:a + 1 + xs.shape[0]], after)
+            low = volts[a + 1:a + 1 + xs.shape[0]] <= battery.cutoff_voltage
+            return int(np.argmax(low)) if low.any() else -1
 
     last = steps
     if rpm_schedule is not None:
@@ -897,10 +1058,10 @@ def simulate(
             states[0, N_QUATERNION_STATES:] = np.sqrt(inputs[0]) if speeds0 is None else speeds0
         k0 = 0
         while k0 < steps:
-            k = min(_BLOCK, steps - k0)
-            end, why, t_bad = integrate(k0, inputs[k0:k0 + k], _BLOCK if method == "rk4" else k)
+            k = min(_BLOCK if battery is None else _BATTERY_BLOCK, steps - k0)
+            end, why, t_bad = integrate(k0, inputs[k0:k0 + k], _BLOCK if method == "rk4" and battery is None else k)
             if why is not None:
-                status, message, last = why, f"{why.value} at t = {t_bad:.4g} s", end
+                status, message, last = why, _end_message(why, t_bad, ground_check), end
                 break
             k0 += k
             if bar is not None:
@@ -909,9 +1070,9 @@ def simulate(
         states[0, :N_QUATERNION_STATES] = x
         if motors and speeds0 is not None:
             states[0, N_QUATERNION_STATES:] = speeds0
-        why, text, last, c_end = _run_compiled(law, runner, integ, states, inputs, t, wind_grid, dist_grid, per,
+        why, text, last, c_end = _run_compiled(law, runners, integ, states, inputs, t, wind_grid, dist_grid, per,
                                                steps, delay_steps, motors and speeds0 is None,
-                                               (max_position, max_rate, ground_z), log, bar)
+                                               (max_position, max_rate, ground_check), log, bar)
         if why is not ExitStatus.COMPLETED:
             status, message = why, text
         if law.store_state is not None and log:
@@ -976,7 +1137,7 @@ def simulate(
             inputs[k0:k0 + k] = u_blk
             end, why, t_bad = integrate(k0, u_blk, chunk if method == "rk4" else k)
             if why is not None:
-                status, message, last = why, f"{why.value} at t = {t_bad:.4g} s", end
+                status, message, last = why, _end_message(why, t_bad, ground_check), end
                 break
             k0 += k
             if bar is not None:
@@ -984,6 +1145,9 @@ def simulate(
     if bar is not None:
         bar.close()
     end = last + 1
+    if status is ExitStatus.COMPLETED and ground_check is not None and ground_model.contact \
+            and bool(ground_check.in_contact(states[last:last + 1, :N_QUATERNION_STATES])[0]):
+        status, message = ExitStatus.LANDED, f"landed: on the ground at t = {t[last]:.4g} s after soft touchdowns"
     inputs[last] = inputs[max(last - 1, 0)]
     speeds = states[:end, N_QUATERNION_STATES:] if motors else None
     return SimulationResult(
@@ -991,5 +1155,7 @@ def simulate(
         wind=wind_grid[:end], status=status, message=message, airframe=airframe, method=method,
         wall_time=time.perf_counter() - wall0, controller_log=log,
         rotor_speed=None if speeds is None else speeds.copy(), plant=plant_model, vehicle=vehicle,
-        delay=delay_model, failures=events, ground=ground_z,
+        delay=delay_model, failures=events, ground=ground_model,
+        state_of_charge=None if charge is None else charge[:end].copy(),
+        battery_voltage=None if volts is None else _filled(volts[:end]),
         loop="open" if controller is None else ("compiled" if law is not None else "python"), loop_note=loop_note)

@@ -91,12 +91,21 @@ def test_an_override_of_the_propeller_drops_the_presets_rotor_aerodynamics():
 def test_realistic_plant_flies_the_airframes_own_propulsion_scaled_to_the_vehicle():
     micro = REALISTIC.for_airframe(airframes.micro_quad())
     assert micro.motors == MotorDynamics(0.072, 0.072)
-    assert micro.aerodynamics == RotorAerodynamics(1.025e-6, 7.55e-7)  # not the hexarotor's 2.5e-4 (244 x)
+    aero = micro.aerodynamics
+    assert (aero.rotor_drag, aero.inflow) == (1.025e-6, 7.55e-7)  # not the hexarotor's 2.5e-4 (244 x)
+    # the effects the preset does not give are scaled to the vehicle (mrctrl.propulsion)
+    assert aero.translational_lift == pytest.approx(6.09 * 2.3e-8 / 0.023**2, rel=1e-12)
+    assert aero.parasitic_drag == pytest.approx((0.173 * 0.043**2, 0.173 * 0.043**2, 0.346 * 0.043**2), rel=1e-12)
+    assert aero.ground_effect is True
     assert micro.dispersion.cog_offset == pytest.approx((0.043 * 0.005 / 0.275, 0.043 * 0.005 / 0.275,
                                                          0.043 * 0.010 / 0.275))
     hexa = REALISTIC.for_airframe(airframes.default())  # the values the preset carried before, exactly
     assert hexa.motors == MotorDynamics(0.030, 0.060)
-    assert hexa.aerodynamics == RotorAerodynamics(2.5e-4, 4.5e-4)
+    assert (hexa.aerodynamics.rotor_drag, hexa.aerodynamics.inflow) == (2.5e-4, 4.5e-4)
+    weight = airframes.default().weight
+    lift_5 = 6 * hexa.aerodynamics.translational_lift * 5.0**2  # six rotors at 5 m/s in-plane
+    assert 0.07 < lift_5 / weight < 0.08  # as the Hummingbird's 6.9 % (issue: RotorPy's k_h)
+    assert hexa.aerodynamics.parasitic_drag[0] * 10.0**2 == pytest.approx(1.31, abs=0.01)  # N at 10 m/s
     assert hexa.dispersion.cog_offset == pytest.approx((0.005, 0.005, 0.010), abs=1e-15)
     assert REALISTIC.for_airframe(airframes.heavy_octo()).aerodynamics.rotor_drag == pytest.approx(3.65e-5 / 0.19)
     with pytest.raises(InputError, match="airframe 'nomotor' gives none.*does not scale"):

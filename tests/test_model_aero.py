@@ -27,8 +27,11 @@ def _random_state(rng: np.random.Generator) -> np.ndarray:
 def test_the_model_with_rotor_aerodynamics_equals_the_realistic_plants_terms(label):
     af = VEHICLES[label]
     model = build_model(af, rotor_aerodynamics=True)
-    assert model.rotor_aerodynamics == af.nominal_rotor_aerodynamics() and not model.rotor_aerodynamics.ideal
-    plant = PlantModel(name="aero", motors=MotorDynamics(), aerodynamics=af.nominal_rotor_aerodynamics())
+    nominal = af.nominal_rotor_aerodynamics()
+    assert (model.rotor_aerodynamics.rotor_drag, model.rotor_aerodynamics.inflow) == (nominal.rotor_drag,
+                                                                                      nominal.inflow)
+    assert not model.rotor_aerodynamics.ideal and model.rotor_aerodynamics.translational_lift is None
+    plant = PlantModel(name="aero", motors=MotorDynamics(), aerodynamics=model.rotor_aerodynamics)
     f = plant_dynamics(af.n_rotors, motors=False, aerodynamics=True, slew=False)
     p = parameter_vector(plant.vehicle(af, 0), plant)
     plain = build_model(af)
@@ -87,7 +90,9 @@ def test_the_observer_with_rotor_aerodynamics_leaves_nothing_of_the_rotor_drag_t
 
     af = VEHICLES["hexa_tangential_20"]
     rpm = tuple(float(r) for r in hover_trim(af).rpm)
-    plant = PlantModel(name="aero", motors=MotorDynamics(), aerodynamics=None)
+    nominal = af.nominal_rotor_aerodynamics()
+    plant = PlantModel(name="aero", motors=MotorDynamics(),
+                       aerodynamics=RotorAerodynamics(rotor_drag=nominal.rotor_drag, inflow=nominal.inflow))
     x0 = np.zeros(13)
     x0[3], x0[7] = 1.0, 4.0
     sim = simulate(af, 1.0, x0=x0, rpm_schedule=RpmSchedule((0.0,), (rpm,)), plant=plant)
@@ -112,7 +117,9 @@ def test_the_nmpc_with_the_rotor_aerodynamics_tracks_a_plant_with_them_better():
     from controllers.tracking import TrackingScenario, run_scenario
 
     af = VEHICLES["hexa_tangential_20"]
-    plant = PlantModel(name="aero", motors=MotorDynamics(), aerodynamics=None)
+    nominal = af.nominal_rotor_aerodynamics()
+    plant = PlantModel(name="aero", motors=MotorDynamics(),
+                       aerodynamics=RotorAerodynamics(rotor_drag=nominal.rotor_drag, inflow=nominal.inflow))
     rmse = {}
     for aero in (False, True):
         res = run_scenario(TrackingScenario(trajectory="figure8", controller="mpc", airframe=af, plant=plant,

@@ -17,9 +17,9 @@ def test_paper_job_end_to_end(paper_dir):
     out = paper_dir
     index = (out / "index.md").read_text()
     headings = re.findall(r"^## (\d+)\. (.*)$", index, flags=re.M)
-    assert [int(n) for n, _ in headings] == [1, 2, 3, 4, 5, 6, 7]
+    assert [int(n) for n, _ in headings] == [1, 2, 3, 4, 5, 6, 7, 8]
     titles = " ".join(t for _, t in headings).lower()
-    for word in ("model", "controllability", "design", "allocation", "mpc", "rotor loss", "px4"):
+    for word in ("model", "controllability", "design", "allocation", "mpc", "rotor loss", "landing", "px4"):
         assert word in titles
     links = re.findall(r"\]\(([^)#]+)\)", index)
     assert len([link for link in links if link.endswith(".png")]) >= 10
@@ -30,3 +30,7 @@ def test_paper_job_end_to_end(paper_dir):
     assert "Real-vehicle control: 20-seed campaigns" in index and "A stored measurement" in index
     # issue 20: the flat Hexa X certifies no loss, so the stored recommended design is flown through its five
     assert "certifies none of the single rotor losses" in index and "5/5 certified losses flight-verified" in index
+    # issue 26: every controller lands and flies the mission on the realistic plant; the battery's endurance
+    landings = re.findall(r"^\| (land|mission) \| (mpc|lqr|se3) \| (\w+) \|", index, flags=re.M)
+    assert len(landings) == 6 and {o for _, _, o in landings} == {"landed"}, landings
+    assert "| battery_empty |" in index

@@ -32,6 +32,7 @@ from mrctrl.plant import (
     TrueVehicle,
     get_plant,
     load_plant,
+    parameter_slices,
     parameter_vector,
     parse_delay,
     parse_fail_rotor,
@@ -168,7 +169,9 @@ def test_the_motor_time_constant_dispersion_scales_the_lag_the_plant_flies():
     plant = PlantModel(name="lag", motors=MotorDynamics(0.03, 0.06), dispersion=disp)
     vehicle = plant.vehicle(FLAT, 3)
     p = parameter_vector(vehicle, plant)
-    np.testing.assert_allclose(p[-3:-1], vehicle.motor_time_scale * np.array([0.03, 0.06]), rtol=1e-15)
+    at = parameter_slices(FLAT.n_rotors)
+    taus = np.array([p[at["tau_up"]][0], p[at["tau_down"]][0]])
+    np.testing.assert_allclose(taus, vehicle.motor_time_scale * np.array([0.03, 0.06]), rtol=1e-15)
     res = simulate(FLAT, 0.4, rpm_schedule=_step_schedule(4000.0), plant=plant, seed=3)
     tau = 0.03 * vehicle.motor_time_scale
     w0, w1 = HOVER_RPM * math.pi / 30, 4000.0 * math.pi / 30

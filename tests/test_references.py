@@ -250,7 +250,7 @@ def test_references_are_frozen_and_suggest_a_duration():
 
 # ------------------------------------------------------------------------------------ registry and validation
 def test_get_reference_names_and_alias():
-    assert set(REFERENCES) == {"hover", "step", "circle", "figure8", "lateral"}
+    assert set(REFERENCES) == {"hover", "step", "circle", "figure8", "lateral", "takeoff", "land", "mission"}
     assert isinstance(get_reference("figure-eight"), FigureEight)
     assert get_reference(" Figure8 ", period=4.0) == FigureEight(period=4.0)
     assert get_reference("lateral", distance=2.0, axis="x") == Lateral(distance=2.0, axis="x")

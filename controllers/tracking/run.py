@@ -69,9 +69,9 @@ def run_scenario(scenario: TrackingScenario, progress: bool = False, loop: str =
     if scenario.failure_detection == "detect":
         found, false = detection_metrics(getattr(controller, "detections", []), scenario.failures)
         metrics = dataclasses.replace(metrics, detection_time=found, false_detections=false)
-        if false and metrics.outcome == "completed":  # a false alarm switched the controller: not a clean run
+        if false and metrics.outcome in ("completed", "landed"):  # a false alarm switched the controller
             metrics = dataclasses.replace(metrics, outcome="degraded", outcome_reason=(
-                f"completed, but the failure detector declared {false} rotor loss(es) that did not happen"))
+                f"{metrics.outcome}, but the failure detector declared {false} rotor loss(es) that did not happen"))
     notes = getattr(controller, "notes", ())
     if notes:
         metrics = dataclasses.replace(metrics, outcome_reason=f"{metrics.outcome_reason}; " + "; ".join(notes))

@@ -77,8 +77,9 @@ class TrackingScenario:
             velocity m/s, rates rad/s), replacing the plant's sensor noise; None keeps the plant's.
         delay: ``"none"``, ``"measured"`` or seconds (:class:`~mrctrl.plant.Delay`).
         failures: rotor failures mid-flight (:class:`~mrctrl.plant.RotorFailureEvent`, 1-based motors).
-        ground: the ground plane's height in E [m] (z below it is a crash), None for no ground; default 1 m
-            below the reference's start.
+        ground: the ground plane's height in E [m]: the vehicle can rest on it, and a hard touchdown is a crash
+            (:mod:`mrctrl.ground`); None for no ground; default: the ground of a take-off, landing or mission
+            reference, else 1 m below the reference's start.
         lost_threshold, degraded_fraction, saturation_limit, activity_limit: the outcome rules
             (:class:`mrctrl.outcome.OutcomeRules`: a run that saturates most of the time or whose rotors limit-cycle
             is degraded).
@@ -237,9 +238,14 @@ class TrackingScenario:
         return self.plant.replace(sensors=sensors)
 
     def ground_height(self) -> float | None:
-        """The ground plane's height in E [m] (the default: 1 m below the reference's start), or None."""
+        """The ground plane's height in E [m] (the default: the ground a take-off, landing or mission reference
+        starts or ends on, else 1 m below the reference's start), or None."""
         if self.ground == "default":
-            return float(np.asarray(self.reference().sample(np.array([0.0])).position)[0, 2]) - 1.0
+            ref = self.reference()
+            level = getattr(ref, "ground_level", None)
+            if level is not None:
+                return float(level)
+            return float(np.asarray(ref.sample(np.array([0.0])).position)[0, 2]) - 1.0
         return self.ground  # type: ignore[return-value]
 
     def simulated_duration(self) -> float:

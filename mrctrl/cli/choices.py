@@ -8,7 +8,7 @@ PRESETS: tuple[str, ...] = ("default", "hexa_x", "hexa_plus", "quad_x", "quad_pl
                             "heavy_octo")
 """mrctrl.airframes.PRESETS"""
 
-TRAJECTORIES: tuple[str, ...] = ("hover", "step", "circle", "figure8", "lateral")
+TRAJECTORIES: tuple[str, ...] = ("hover", "step", "circle", "figure8", "lateral", "takeoff", "land", "mission")
 """controllers.tracking.TRAJECTORIES (mrctrl.references.REFERENCES)"""
 
 CONTROLLERS: tuple[str, ...] = ("mpc", "lqr", "se3", "lqr+indi", "se3+indi")

@@ -23,7 +23,7 @@ from typing import Any
 from ..errors import InputError
 from .common import add_airframe_arguments, airframe_from_args
 
-SECTION_NAMES: tuple[str, ...] = ("model", "analysis", "design", "allocation", "mpc", "faults", "export")
+SECTION_NAMES: tuple[str, ...] = ("model", "analysis", "design", "allocation", "mpc", "faults", "ground", "export")
 """The sections of the paper, in order."""
 
 
@@ -33,12 +33,14 @@ def _section_functions() -> dict[str, Callable[..., Any]]:
     from controllers.allocation.paper import paper_section as allocation_section
     from controllers.export_paper import paper_section as export_section
     from controllers.mpc.paper import paper_section as mpc_section
+    from controllers.tracking.ground_paper import paper_section as ground_section
     from controllers.tracking.paper import paper_section as faults_section
 
     from ..paper import core_section
 
     return {"model": core_section, "analysis": analysis_section, "design": design_section,
-            "allocation": allocation_section, "mpc": mpc_section, "faults": faults_section, "export": export_section}
+            "allocation": allocation_section, "mpc": mpc_section, "faults": faults_section, "ground": ground_section,
+            "export": export_section}
 
 
 def parse_only(text: str | None) -> tuple[str, ...]:
@@ -52,7 +54,7 @@ def parse_only(text: str | None) -> tuple[str, ...]:
     return tuple(n for n in SECTION_NAMES if n in names)
 
 
-LONGEST_FIRST: tuple[str, ...] = ("design", "mpc", "faults", "analysis", "export", "model", "allocation")
+LONGEST_FIRST: tuple[str, ...] = ("design", "mpc", "faults", "analysis", "ground", "export", "model", "allocation")
 """The order in which sections are handed to parallel workers (roughly their run time, longest first)."""
 
 

@@ -34,11 +34,13 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     """The plant, delay, failure, ground and output options shared by ``track`` and ``simulate``."""
     p.add_argument("--plant", default="ideal",
                    help="the simulated vehicle: ideal (the controllers' own model, default), realistic (motor lag, "
-                        "rotor drag, dispersion, sensor noise) or a plant .toml file")
+                        "rotor and frame aerodynamics, ground effect, dispersion, sensor noise) or a plant .toml file")
     p.add_argument("--fail-rotor", action="append", default=[], metavar="N@T",
                    help="motor N (1-based) stops at T s; repeatable")
     p.add_argument("--ground", default=None, metavar="Z|none",
-                   help="height of the ground plane in E [m]; z below it ends the run as crashed")
+                   help="height of the ground plane in E [m] (default for track: the ground of takeoff, land and "
+                        "mission, else 1 m below the start); the vehicle can rest on it, a hard touchdown ends the "
+                        "run as crashed, a run that ends on it after soft touchdowns as landed")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
