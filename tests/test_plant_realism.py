@@ -297,3 +297,14 @@ def test_mrctrl_track_land_exits_0_and_says_landed(tmp_path, capsys):
                  str(tmp_path / "land"), "--quiet"]) == 0
     metrics = json.loads((tmp_path / "land" / "metrics.json").read_text())
     assert metrics["outcome"] == "landed" and metrics["severity"] == "ok"
+
+
+def test_a_tracking_scenario_takes_a_ground_with_its_own_touchdown_limits():
+    from controllers.tracking import TrackingScenario, run_scenario
+
+    strict = Ground(height=0.0, touchdown_vertical_speed=0.05)  # slower than the landing's touchdown
+    res = run_scenario(TrackingScenario(trajectory="land", controller="se3", ground=strict))
+    assert res.metrics.outcome == "crashed" and "limits 0.05 / 0.3 m/s" in res.metrics.outcome_reason
+    assert TrackingScenario(trajectory="takeoff", ground=strict).ground_height() == 0.0
+    assert TrackingScenario(trajectory="takeoff").ground_model() == Ground(height=0.0)
+    assert TrackingScenario(trajectory="figure8").ground_model() == Ground(height=-1.0)

@@ -60,7 +60,7 @@ def run_scenario(scenario: TrackingScenario, progress: bool = False, loop: str =
     x0 = start() if callable(start) else euler_state_to_quaternion_state(reference_states(reference, [0.0])[0][0])
     sim = simulate(scenario.airframe, scenario.simulated_duration(), x0=x0,
                    dt=scenario.plant_dt, controller=controller, wind=scenario.wind(), plant=scenario.effective_plant(),
-                   delay=scenario.delay, failures=scenario.failures, ground=scenario.ground_height(),
+                   delay=scenario.delay, failures=scenario.failures, ground=scenario.ground_model(),
                    seed=int(scenario.seed), progress=progress, loop=loop)
     sample = reference.sample(sim.t)
     ref_pos = np.asarray(sample.position, dtype=float)

@@ -20,6 +20,7 @@ import numpy as np
 from mrctrl.airframe import Airframe
 from mrctrl.capability import check_authority_threshold
 from mrctrl.errors import InputError, MrctrlError, did_you_mean
+from mrctrl.ground import Ground
 from mrctrl.outcome import SATURATION_LIMIT, OutcomeRules
 from mrctrl.plant import PlantModel, RotorFailureEvent, SensorModel, get_plant, parse_delay
 from mrctrl.references import REFERENCES, get_reference
@@ -78,7 +79,8 @@ class TrackingScenario:
         delay: ``"none"``, ``"measured"`` or seconds (:class:`~mrctrl.plant.Delay`).
         failures: rotor failures mid-flight (:class:`~mrctrl.plant.RotorFailureEvent`, 1-based motors).
         ground: the ground plane's height in E [m]: the vehicle can rest on it, and a hard touchdown is a crash
-            (:mod:`mrctrl.ground`); None for no ground; default: the ground of a take-off, landing or mission
+            (:mod:`mrctrl.ground`), or a :class:`~mrctrl.ground.Ground` (its contact and touchdown limits); None
+            for no ground; default: the ground of a take-off, landing or mission
             reference, else 1 m below the reference's start.
         lost_threshold, degraded_fraction, saturation_limit, activity_limit: the outcome rules
             (:class:`mrctrl.outcome.OutcomeRules`: a run that saturates most of the time or whose rotors limit-cycle
@@ -119,7 +121,7 @@ class TrackingScenario:
     sensor_noise: float | None = None
     delay: Any = "none"
     failures: tuple[RotorFailureEvent, ...] = ()
-    ground: float | None | str = "default"
+    ground: float | Ground | None | str = "default"
     lost_threshold: float = 1.0
     degraded_fraction: float = 0.05
     saturation_limit: float = SATURATION_LIMIT
@@ -182,7 +184,7 @@ class TrackingScenario:
             if self.ground != "default":
                 raise InputError(f"TrackingScenario.ground must be a height [m], None or 'default', got "
                                  f"{self.ground!r}")
-        elif self.ground is not None:
+        elif self.ground is not None and not isinstance(self.ground, Ground):
             set_(self, "ground", finite("TrackingScenario.ground [m]", self.ground))
         self.rules  # noqa: B018 - validates the outcome rules now
         if self.duration is not None:
@@ -237,9 +239,18 @@ class TrackingScenario:
         sensors = SensorModel(position=sigma, attitude=sigma, velocity=sigma, rates=sigma)
         return self.plant.replace(sensors=sensors)
 
+    def ground_model(self) -> Ground | None:
+        """The :class:`~mrctrl.ground.Ground` of the run (a height becomes a contact ground there), or None."""
+        if isinstance(self.ground, Ground):
+            return self.ground
+        height = self.ground_height()
+        return None if height is None else Ground(height=height)
+
     def ground_height(self) -> float | None:
         """The ground plane's height in E [m] (the default: the ground a take-off, landing or mission reference
         starts or ends on, else 1 m below the reference's start), or None."""
+        if isinstance(self.ground, Ground):
+            return self.ground.height
         if self.ground == "default":
             ref = self.reference()
             level = getattr(ref, "ground_level", None)
