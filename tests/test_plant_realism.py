@@ -255,7 +255,10 @@ def test_the_battery_table_round_trips_through_a_plant_file_and_refuses_bad_valu
     from mrctrl.battery import Battery
     from mrctrl.plant import load_plant, save_plant
 
-    plant = PlantModel(name="b", battery=Battery(cells=6, capacity=4.5))
+    plant = PlantModel(name="b", battery=Battery(cells=6, capacity=4.5),
+                       aerodynamics=RotorAerodynamics(rotor_drag=1e-4, translational_lift=3e-3,
+                                                      parasitic_drag=(0.01, 0.01, 0.02), flapping=1e-6,
+                                                      ground_effect=True))
     assert load_plant(save_plant(plant, tmp_path / "b.toml")) == plant
     assert not plant.model_ideal
     with pytest.raises(InputError, match="Battery.capacity"):
