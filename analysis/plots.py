@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from mrctrl.airframe import Airframe
@@ -113,7 +114,17 @@ def plot_torque_maps(result: SweepResult, path: str | Path | None = None) -> Fig
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7, loc="lower left")
     fig.suptitle(f"Maximum available torque against tilt angle ({result.factory_name})")
+    fig.supxlabel(TORQUE_MAP_NOTE, fontsize=8)
     return _save(fig, path)
+
+
+TORQUE_MAP_NOTE = (
+    "unconstrained: any force may come with the torque.  hover force held: the force stays exactly (0, 0, m g), "
+    "no lateral force at all.\nOn tilted rotors every thrust difference that makes a roll or pitch torque also "
+    "pushes sideways, and only the small lateral authority of a small tilt can cancel it: the held value collapses "
+    "at the first degrees\nof radial tilt and grows with the tilt. It is not lost roll authority: a vehicle that "
+    "may tilt a little (the force along Z_B held, its sideways part free) keeps about the held value of γ = 0.")
+"""The torque map's caption: why "hover force held" collapses at small tilts (issue 21)."""
 
 
 def plot_lateral_authority(result: SweepResult, path: str | Path | None = None,
@@ -232,15 +243,25 @@ def plot_force_ellipsoids(airframes: Sequence[Airframe], path: str | Path | None
         ax.set_xlim(-lat, lat)
         ax.set_ylim(-lat, lat)
         ax.set_zlim(0, zmax)
-        ax.set_xlabel("F_x [N]", fontsize=7)
-        ax.set_ylabel("F_y [N]", fontsize=7)
-        ax.set_zlabel("F_z [N]", fontsize=7)
-        ax.tick_params(labelsize=6)
-        ax.set_box_aspect(None, zoom=0.82)
+        _label_3d(ax, ("$F_x$ [N]", "$F_y$ [N]", "$F_z$ [N]"))
         ax.set_title(f"γ = {af.tilt_deg:g}°  ({_short_name(af)})", fontsize=9)
-    fig.suptitle(f"{title}: ellipsoid (blue) inside the exact force zonotope (orange)\n"
-                 "dark red: the forces attainable at zero moment")
+    fig.legend(handles=[Patch(facecolor="tab:blue", alpha=0.5, label="force ellipsoid"),
+                        Patch(facecolor="tab:orange", edgecolor="tab:orange", alpha=0.35,
+                              label="exact force zonotope (every rotor command in its limits)"),
+                        Patch(facecolor="darkred", edgecolor="darkred", alpha=0.5,
+                              label="forces attainable at zero moment")],
+               loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle(f"{title}: the ellipsoid inside the exact sets")
     return _save(fig, path)
+
+
+def _label_3d(ax: object, labels: tuple[str, str, str]) -> None:
+    """Axis labels of a 3-D panel, small, with room for the z label inside the panel (a 3-D axes draws it
+    outside its box otherwise)."""
+    for setter, text in zip((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel), labels, strict=True):
+        setter(text, fontsize=7, labelpad=1)
+    ax.tick_params(labelsize=6, pad=0)
+    ax.set_box_aspect(None, zoom=0.72)
 
 
 def plot_torque_ellipsoids(airframes: Sequence[Airframe], path: str | Path | None = None,
@@ -257,13 +278,13 @@ def plot_torque_ellipsoids(airframes: Sequence[Airframe], path: str | Path | Non
         _draw_set(ax, ell, zono, "tab:purple", "tab:green")
         for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
             setter(-lim, lim)
-        ax.set_xlabel("τ_x [N m]", fontsize=7)
-        ax.set_ylabel("τ_y [N m]", fontsize=7)
-        ax.set_zlabel("τ_z [N m]", fontsize=7)
-        ax.tick_params(labelsize=6)
-        ax.set_box_aspect(None, zoom=0.82)
+        _label_3d(ax, (r"$\tau_x$ [N m]", r"$\tau_y$ [N m]", r"$\tau_z$ [N m]"))
         ax.set_title(f"γ = {af.tilt_deg:g}°  ({_short_name(af)})", fontsize=9)
-    fig.suptitle(f"{title}:\nellipsoid (green) inside the exact torque zonotope (purple)")
+    fig.legend(handles=[Patch(facecolor="tab:green", alpha=0.5, label="torque ellipsoid"),
+                        Patch(facecolor="tab:purple", edgecolor="tab:purple", alpha=0.35,
+                              label="exact torque zonotope (every rotor command in its limits)")],
+               loc="outside lower center", ncol=2, fontsize=8, frameon=False)
+    fig.suptitle(f"{title}: the ellipsoid inside the exact set")
     return _save(fig, path)
 
 

@@ -138,7 +138,7 @@ def test_figures_have_titles_labels_and_legends(small_sweep):
             assert "[" in ax.get_ylabel()  # a unit
         assert any(ax.get_legend() is not None for ax in fig.axes)
     fig = plot_force_ellipsoids([r.airframe for r in small_sweep.by_scheme("tangential")])
-    assert len(fig.axes) == 2 and all(ax.get_zlabel() == "F_z [N]" for ax in fig.axes)
+    assert len(fig.axes) == 2 and all(ax.get_zlabel() == "$F_z$ [N]" for ax in fig.axes)
     assert fig.get_suptitle()
 
 

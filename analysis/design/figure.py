@@ -54,7 +54,8 @@ def pareto_figure(study: DesignStudy) -> Figure:
         pos = [v for v in vals if v > 0]
         if pos and max(pos) / min(pos) > 100:
             ax.set_xscale("symlog", linthresh=max(min(pos), 1e-3))
-        ax.set_xlim(left=0.0, right=1.6 * max(pos + [100 * s.authority_threshold]))
+        right = 1.6 * max(pos + [100 * s.authority_threshold])
+        ax.set_xlim(left=-0.05 * right, right=right)  # room for the markers of the flat designs at 0
     ax1.set_ylabel("single rotor losses survived")
     ax1.set_yticks(range(n + 1))
     ax1.set_ylim(-0.5, n + 0.5)
@@ -62,7 +63,7 @@ def pareto_figure(study: DesignStudy) -> Figure:
     finite = [e.hover_power for e in pool + list(study.pareto) if math.isfinite(e.hover_power)]
     if finite:
         lo, hi = min(finite), max(finite)
-        ax2.set_ylim(lo - 0.02 * max(hi - lo, 1e-3), hi + 0.05 * max(hi - lo, 1e-3))
+        ax2.set_ylim(lo - 0.08 * max(hi - lo, 1e-3), hi + 0.08 * max(hi - lo, 1e-3))
     ax1.scatter([], [], marker="o", c="w", edgecolors="k", label="Pareto front")
     ax1.scatter([], [], marker="D", c="w", edgecolors="k", label="refined (per-rotor angles)")
     ax1.scatter([], [], marker="*", s=150, c="w", edgecolors="k", label="recommended")
