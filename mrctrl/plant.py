@@ -323,7 +323,9 @@ def plant_from_dict(data: dict[str, Any], source: str = "plant") -> PlantModel:
         raise InputError(f"{source}: schema must be {PLANT_SCHEMA} (the plant file format this mrctrl reads), "
                          f"got {data['schema']!r}")
     parts: dict[str, Any] = {}
-    for part, cls in _PARTS.items():
+    for part, cls in (*_PARTS.items(), ("battery", Battery)):
+        if part == "battery" and part not in data:
+            continue
         table = data.get(part, {})
         if part in _FROM_AIRFRAME and table == AIRFRAME_VALUES:
             parts[part] = None
@@ -340,19 +342,6 @@ def plant_from_dict(data: dict[str, Any], source: str = "plant") -> PlantModel:
             parts[part] = cls(**table)
         except InputError as exc:
             raise InputError(f"{source}: [{part}] {exc}") from exc
-    if "battery" in data:
-        table = data["battery"]
-        if not isinstance(table, dict):
-            raise InputError(f"{source}: [battery] must be a table, got {table!r}")
-        allowed = {f.name for f in dataclasses.fields(Battery)}
-        bad = sorted(set(table) - allowed)
-        if bad:
-            raise InputError(f"{source}: unknown key(s) {bad} in [battery]{did_you_mean(bad[0], allowed)}; allowed: "
-                             f"{sorted(allowed)}")
-        try:
-            parts["battery"] = Battery(**table)
-        except InputError as exc:
-            raise InputError(f"{source}: [battery] {exc}") from exc
     return PlantModel(name=data.get("name", Path(source).stem if source != "plant" else "custom"), **parts)
 
 

@@ -438,8 +438,41 @@ def _vertical(t: Any, start_time: float, duration: float, rise: float) -> tuple[
     return rise * s, rise * ds / duration, rise * dds / duration**2
 
 
+class _VerticalMove(Reference):
+    """A minimum-jerk vertical move by ``_rise`` [m] from ``start`` over ``duration`` [s] from ``start_time`` [s]
+    (the fields of :class:`Takeoff` and :class:`Land`); level, ``yaw``."""
+
+    height: float
+    duration: float
+    start_time: float
+    start: tuple[float, float, float]
+
+    @property
+    def _rise(self) -> float:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def __post_init__(self) -> None:
+        set_, name = object.__setattr__, type(self).__name__
+        set_(self, "height", _positive(f"{name}.height [m]", self.height))
+        set_(self, "duration", _positive(f"{name}.duration [s]", self.duration))
+        set_(self, "start_time", _positive(f"{name}.start_time [s]", self.start_time, allow_zero=True))
+        set_(self, "start", _vector3(f"{name}.start [m]", self.start))
+        _check_yaw(self)
+
+    def _translation(self, t: Any) -> tuple[Any, Any, Any]:
+        xp = namespace(t)
+        zero = xp.zeros_like(t)
+        dz, vz, az = _vertical(t, self.start_time, self.duration, self._rise)
+        x, y, z = self.start
+        return xp.columns(zero + x, zero + y, z + dz), xp.columns(zero, zero, vz), xp.columns(zero, zero, az)
+
+    @property
+    def suggested_duration(self) -> float:
+        return self.start_time + self.duration + 2.0
+
+
 @dataclass(frozen=True)
-class Takeoff(Reference):
+class Takeoff(_VerticalMove):
     """From rest on the ground at ``start`` (E, [m]: the default ground of ``mrctrl track`` is there) to hover
     ``height`` [m] above it: a minimum-jerk climb over ``duration`` [s] beginning at ``start_time`` [s]; level,
     ``yaw``."""
@@ -451,29 +484,14 @@ class Takeoff(Reference):
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw: float = 0.0
 
-    def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        set_(self, "height", _positive("Takeoff.height [m]", self.height))
-        set_(self, "duration", _positive("Takeoff.duration [s]", self.duration))
-        set_(self, "start_time", _positive("Takeoff.start_time [s]", self.start_time, allow_zero=True))
-        set_(self, "start", _vector3("Takeoff.start [m]", self.start))
-        _check_yaw(self)
+    @property
+    def _rise(self) -> float:
+        return self.height
 
     @property
     def ground_level(self) -> float:
         """The height of the ground the vehicle starts on [m] in E."""
         return self.start[2]
-
-    def _translation(self, t: Any) -> tuple[Any, Any, Any]:
-        xp = namespace(t)
-        zero = xp.zeros_like(t)
-        dz, vz, az = _vertical(t, self.start_time, self.duration, self.height)
-        x, y, z = self.start
-        return xp.columns(zero + x, zero + y, z + dz), xp.columns(zero, zero, vz), xp.columns(zero, zero, az)
-
-    @property
-    def suggested_duration(self) -> float:
-        return self.start_time + self.duration + 2.0
 
     def describe(self) -> str:
         """A one-line description of the reference for reports."""
@@ -488,7 +506,7 @@ the motors)."""
 
 
 @dataclass(frozen=True)
-class Land(Reference):
+class Land(_VerticalMove):
     """From hover at ``start`` (E, [m]) down to rest on the ground ``height`` [m] below it: a minimum-jerk descent
     over ``duration`` [s] beginning at ``start_time`` [s] to :data:`LANDING_SINK` below the ground (module
     docstring of :mod:`mrctrl.ground`); level, ``yaw``."""
@@ -500,29 +518,14 @@ class Land(Reference):
     start: tuple[float, float, float] = (0.0, 0.0, 1.0)
     yaw: float = 0.0
 
-    def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        set_(self, "height", _positive("Land.height [m]", self.height))
-        set_(self, "duration", _positive("Land.duration [s]", self.duration))
-        set_(self, "start_time", _positive("Land.start_time [s]", self.start_time, allow_zero=True))
-        set_(self, "start", _vector3("Land.start [m]", self.start))
-        _check_yaw(self)
+    @property
+    def _rise(self) -> float:
+        return -(self.height + LANDING_SINK)
 
     @property
     def ground_level(self) -> float:
         """The height of the ground it lands on [m] in E."""
         return self.start[2] - self.height
-
-    def _translation(self, t: Any) -> tuple[Any, Any, Any]:
-        xp = namespace(t)
-        zero = xp.zeros_like(t)
-        dz, vz, az = _vertical(t, self.start_time, self.duration, -(self.height + LANDING_SINK))
-        x, y, z = self.start
-        return xp.columns(zero + x, zero + y, z + dz), xp.columns(zero, zero, vz), xp.columns(zero, zero, az)
-
-    @property
-    def suggested_duration(self) -> float:
-        return self.start_time + self.duration + 2.0
 
     def describe(self) -> str:
         """A one-line description of the reference for reports."""
