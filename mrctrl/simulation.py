@@ -1021,7 +1021,6 @@ def simulate(
         charge[0] = battery.initial_charge
         d_true = vehicle.drag_coefficients if vehicle is not None else np.full(n, airframe.drag_coefficient)
         scale_at = parameter_slices(n)["battery_scale"].start
-        held_voltage = [math.nan]
 
         def speeds_of(x_first: np.ndarray, xs_or_none: np.ndarray | None, u_rows: np.ndarray) -> np.ndarray:
             """The rotor speeds during each step: the motors' state at its start, else sqrt of the command."""
@@ -1035,14 +1034,13 @@ def simulate(
         def battery_before(a: int, x_a: np.ndarray, u_rows: np.ndarray) -> None:
             """Hold the terminal voltage at the start of steps a.. and scale the plant's b and d with it."""
             load = battery.load(d_true, speeds_of(x_a, None, u_rows[:1]))[0]
-            held_voltage[0] = float(battery.terminal_voltage(charge[a], load))
-            volts[a] = held_voltage[0]
-            integ.params[scale_at] = (held_voltage[0] / battery.nominal_voltage) ** 2
+            volts[a] = float(battery.terminal_voltage(charge[a], load))
+            integ.params[scale_at] = (volts[a] / battery.nominal_voltage) ** 2
 
         def battery_after(a: int, xs: np.ndarray, u_rows: np.ndarray) -> int:
             """The charge and voltage after each step; the index of the first state at the cut-off, or -1."""
             load = battery.load(d_true, speeds_of(states[a], xs, u_rows))
-            current = held_voltage[0] * load  # A, each step at the held voltage
+            current = volts[a] * load  # A, each step at the voltage held from step a
             charge[a + 1:a + 1 + xs.shape[0]] = charge[a] - np.cumsum(current) * dt / (3600.0 * battery.capacity)
             after = np.append(load[1:], load[-1])
             volts[a + 1:a + 1 + xs.shape[0]] = battery.terminal_voltage(charge[a + 1:a + 1 + xs.shape[0]], after)
