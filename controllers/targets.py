@@ -190,3 +190,41 @@ class TargetGenerator:
         out = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
                          *[xp.col(refs, i) for i in range(6, 9)], *[xp.col(body_rates, i) for i in range(3)])
         return out, xp.columns(*[float(n[i]) * norm for i in range(3)], *torque)
+
+
+def attitude_target(airframe: Airframe, sample: Any, wind: Any = None, failures: Any = (),
+                    max_tilt: float = DEFAULT_MAX_TILT, authority_threshold: float | None = None) -> np.ndarray:
+    """ZYX angles (M, 3) [rad] of the attitude the controllers target along a reference ``sample``
+    (:class:`mrctrl.references.ReferenceSample`): :class:`TargetGenerator`'s attitude with the disturbance the
+    air applies in the model, i.e. the reference velocity taken relative to ``wind`` ((M, 3) or (3,) air
+    velocity in E [m/s]; None: still air), which is what the controllers' observers estimate.
+
+    By the core's verdict: a full-pose vehicle's target is the reference attitude itself (the lateral relief
+    of a strong gust is a controller's choice, not asked of the vehicle); a thrust-vectoring one's turns its
+    hover-force axis along the required force at the reference yaw (a flat hexarotor banks into a turn). After
+    each of ``failures`` (objects with ``time`` [s] and a 0-based ``index``, e.g.
+    :class:`mrctrl.plant.RotorFailureEvent`) the samples from its time on take the target of the airframe
+    without that rotor (its tilted trim included). This is what the run metrics and ``attitude.png`` compare
+    the flown attitude with."""
+    t = np.asarray(sample.t, dtype=float)
+    m = t.size
+    air = np.zeros((m, 3)) if wind is None else np.broadcast_to(np.asarray(wind, dtype=float), (m, 3))
+    refs = np.column_stack([sample.position, sample.euler, np.asarray(sample.velocity) - air, sample.body_rates])
+    acc = np.asarray(sample.acceleration, dtype=float)
+    dt = float(np.median(np.diff(t))) if m > 1 else 1.0
+    out = np.array(sample.euler, dtype=float)
+    stages = sorted(((float(ev.time), int(ev.index)) for ev in failures), key=lambda e: e[0])
+    starts, vehicles = [-np.inf], [airframe]
+    for time, index in stages:
+        starts.append(time)
+        vehicles.append(vehicles[-1].with_failed_rotors([index]))
+    for k, vehicle in enumerate(vehicles):
+        rows = (t >= starts[k] - 1e-12) & (t < (starts[k + 1] - 1e-12 if k + 1 < len(starts) else np.inf))
+        if not rows.any():
+            continue
+        gen = TargetGenerator(vehicle, dt, max_tilt=max_tilt, authority_threshold=authority_threshold)
+        if gen.full_pose:
+            continue
+        states, _ = gen.wrench_targets(refs[rows], acc[rows], np.zeros(6))
+        out[rows] = states[:, 3:6]
+    return out

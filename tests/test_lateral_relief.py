@@ -176,3 +176,28 @@ def test_the_nmpc_targets_tilt_too_and_make_its_hover_offset_free():
         final[share] = float(np.linalg.norm(res.states[-1, 0:3]))
     assert final[None] > 0.005
     assert final[0.8] < 1e-3
+
+
+@pytest.mark.slow
+def test_the_readme_figure_eight_is_lost_without_the_relief_and_flown_with_it():
+    """The README's story ("Which effect matters"): the 20 deg tangential design on the realistic plant, figure-
+    eight in moderate Dryden turbulence, seed 1 (the NMPC with the measured delay). Without the relief
+    (``lateral_force_share = inf``) SE(3) crashes and the LQR's rotors sit at a limit most of the time, the NMPC
+    saturates most of the time too; with the default relief all three complete within a few cm."""
+    from controllers.tracking import TrackingScenario, run_scenario
+
+    runs = {}
+    for share in (0.8, math.inf):
+        for kind in ("se3", "lqr", "mpc"):
+            runs[share, kind] = run_scenario(TrackingScenario(
+                trajectory="figure8", gust="dryden:moderate", seed=1, airframe=TANGENTIAL, plant="realistic",
+                controller=kind, lateral_force_share=share, delay="measured" if kind == "mpc" else "none")).metrics
+    for kind in ("se3", "lqr", "mpc"):
+        assert runs[0.8, kind].outcome == "completed" and runs[0.8, kind].position_rmse < 0.04, kind
+        assert runs[0.8, kind].saturation_fraction < 0.45, kind
+    assert runs[math.inf, "se3"].outcome in ("crashed", "tracking_lost")
+    assert runs[math.inf, "lqr"].outcome != "completed" and runs[math.inf, "lqr"].saturation_fraction > 0.75
+    assert runs[math.inf, "lqr"].position_rmse > 5 * runs[0.8, "lqr"].position_rmse
+    assert runs[math.inf, "mpc"].saturation_fraction > 1.5 * runs[0.8, "mpc"].saturation_fraction
+    with pytest.raises(InputError, match="lateral_force_share"):
+        TrackingScenario(lateral_force_share=0.0)

@@ -31,7 +31,8 @@ def test_paper_section_compares_airframes_and_controllers(paper_dir):
     summary = json.loads((folder / "mpc_summary.json").read_text())
     assert len(summary) == 14
     tilted, flat = summary["lateral_tilted_mpc"], summary["lateral_flat_mpc"]
-    assert tilted["attitude_rmse"] < 0.2 * flat["attitude_rmse"]  # the full-pose point of the section
+    assert tilted["reference_attitude_rmse"] < 0.2 * flat["reference_attitude_rmse"]  # the section's full-pose point
+    assert flat["attitude_rmse"] < 0.5 * flat["reference_attitude_rmse"]  # the flat one flies its banked target
     no_obs, obs = summary["hover_steady_no_observer"], summary["hover_steady_observer"]
     assert obs["position_rmse"] < no_obs["position_rmse"]
     assert all(m["completed"] and m["fallbacks"] == 0 for m in summary.values())

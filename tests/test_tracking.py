@@ -58,9 +58,12 @@ def test_tilted_hexarotor_flies_the_lateral_manoeuvre_level_and_the_flat_one_can
     tilted = run_scenario(TrackingScenario(airframe=TILTED, **kw)).metrics
     flat = run_scenario(TrackingScenario(airframe=FLAT, **kw)).metrics
     assert tilted.position_rmse < 0.01 and tilted.max_attitude_error < np.radians(0.5)
+    assert tilted.max_reference_attitude_error == tilted.max_attitude_error  # full pose: the target is the reference
     # the flat one has to bank (peak acceleration 1.4 m/s^2 -> about 8 deg): the level pose is lost
-    assert flat.max_attitude_error > np.radians(5.0)
-    assert flat.attitude_rmse > 20 * tilted.attitude_rmse
+    assert flat.max_reference_attitude_error > np.radians(5.0)
+    assert flat.reference_attitude_rmse > 20 * tilted.reference_attitude_rmse
+    # ... but it flies the bank its controller targets: the attitude error counts only what it misses of that
+    assert flat.attitude_rmse < 0.25 * flat.reference_attitude_rmse
 
 
 @pytest.mark.slow
@@ -86,7 +89,8 @@ def test_lateral_manoeuvre_radial_tilt_vectors_the_thrust_like_the_flat_one(cont
     tangential = track("--tilt", "20", "--scheme", "tangential")
     assert radial["position_rmse"] <= 2 * flat["position_rmse"] + 0.001
     assert radial["saturation_time"] < 0.1 and radial["fallbacks"] == 0
-    assert radial["max_attitude_error"] > np.radians(3.0)  # it banks, like the flat one
+    assert radial["max_reference_attitude_error"] > np.radians(3.0)  # it banks, like the flat one
+    assert radial["attitude_rmse"] < 0.5 * radial["reference_attitude_rmse"]  # the bank it was asked for
     assert tangential["max_attitude_error"] < np.radians(0.1) and tangential["position_rmse"] < 0.002
 
 
@@ -109,10 +113,17 @@ def test_metrics_json_has_the_keys_and_matches_an_independent_recomputation(tmp_
     assert metrics["max_position_error"] == pytest.approx(err.max(), rel=1e-9)
     # attitude error with scipy's rotations (scalar-last quaternions, intrinsic ZYX) - not our conventions code
     actual = Rotation.from_quat(np.column_stack([d["qx"], d["qy"], d["qz"], d["qw"]]))
-    wanted = Rotation.from_euler("ZYX", np.column_stack([d["ref_yaw_rad"], d["ref_pitch_rad"], d["ref_roll_rad"]]))
-    angle = (wanted.inv() * actual).magnitude()
-    assert metrics["attitude_rmse"] == pytest.approx(np.sqrt(np.mean(angle**2)), rel=1e-6, abs=1e-9)
-    assert metrics["max_attitude_error"] == pytest.approx(angle.max(), rel=1e-6, abs=1e-9)
+    for prefix, rmse, peak in (("target", "attitude_rmse", "max_attitude_error"),
+                               ("ref", "reference_attitude_rmse", "max_reference_attitude_error")):
+        wanted = Rotation.from_euler("ZYX", np.column_stack([d[f"{prefix}_{a}_rad"] for a in ("yaw", "pitch", "roll")]))
+        angle = (wanted.inv() * actual).magnitude()
+        assert metrics[rmse] == pytest.approx(np.sqrt(np.mean(angle**2)), rel=1e-6, abs=1e-9)
+        assert metrics[peak] == pytest.approx(angle.max(), rel=1e-6, abs=1e-9)
+    # the flat default in a steady 1 m/s wind: the target leans into the wind, by atan(c_x v / m g) at rest
+    # (before the step at 0.5 s), independent of the target code: body drag 0.25 N/(m/s), 2.5 kg
+    af = result.scenario.airframe
+    lean = np.arctan2(af.body_drag[0] * 1.0, af.mass * 9.80665)
+    assert d["target_pitch_rad"][0] == pytest.approx(-lean, rel=1e-9)
     solve = d["control_solve_time_s"]
     assert metrics["solve_time_median"] == pytest.approx(np.median(solve), rel=1e-12)
     assert metrics["solve_time_p95"] == pytest.approx(np.percentile(solve, 95), rel=1e-12)

@@ -19,7 +19,7 @@ from mrctrl.output import document, save_figure, write_json, write_text
 from mrctrl.results import json_safe
 from mrctrl.sections import Section, paper_airframes
 
-from ..tracking import TrackingResult, TrackingScenario, run_scenario, write_outputs
+from ..tracking import TrackingResult, TrackingScenario, attitude_error_angle, run_scenario, write_outputs
 from .evidence import evidence_lines, load_evidence
 
 TILT_DEG = 20.0
@@ -71,7 +71,8 @@ def _scenarios() -> list[tuple[str, dict[str, Any]]]:
 def _row(label: str, af_label: str, ctrl: str, r: TrackingResult) -> str:
     m = r.metrics
     return (f"| {label} | {af_label} | {ctrl} | {m.position_rmse * 100:.2f} | {m.max_position_error * 100:.2f} | "
-            f"{np.degrees(m.attitude_rmse):.2f} | {np.degrees(m.max_attitude_error):.2f} | {m.saturation_time:.2f} | "
+            f"{np.degrees(m.reference_attitude_rmse):.2f} / {np.degrees(m.max_reference_attitude_error):.2f} | "
+            f"{np.degrees(m.attitude_rmse):.2f} | {m.saturation_time:.2f} | "
             f"{m.solve_time_median * 1e3:.2f} / {m.solve_time_p95 * 1e3:.2f} / {m.solve_time_max * 1e3:.2f} | "
             f"{m.deadline_misses} | {m.fallbacks} |")
 
@@ -99,7 +100,8 @@ def _figure(results: list[tuple[str, TrackingResult]], path: Path, title: str) -
         else:
             axes[0].plot(r.simulation.t, p[:, axis], lw=1, label=label)
         axes[1].plot(r.simulation.t, r.position_error * 100, lw=1, label=label)
-        axes[2].plot(r.simulation.t, np.degrees(r.attitude_error), lw=1, label=label)
+        axes[2].plot(r.simulation.t, np.degrees(attitude_error_angle(r.simulation.quaternion, r.reference_euler)),
+                     lw=1, label=label)
     if planar:
         axes[0].set_xlabel("x [m]")
         axes[0].set_ylabel("y [m]")
@@ -108,7 +110,7 @@ def _figure(results: list[tuple[str, TrackingResult]], path: Path, title: str) -
         axes[0].set_xlabel("time [s]")
         axes[0].set_ylabel(f"{'xyz'[axis]} [m]")
     axes[1].set_ylabel("|position error| [cm]")
-    axes[2].set_ylabel("attitude error [deg]")
+    axes[2].set_ylabel("attitude off the level reference [deg]")
     for a in axes[1:]:
         a.set_xlabel("time [s]")
     for a in axes:
@@ -136,12 +138,14 @@ def paper_section(out_dir: Path, progress: bool = True, airframe: Airframe | Non
         "thrust vectoring on the flat airframe, full pose on the tilted one); all with the momentum disturbance "
         "observer. Same references, "
         f"same gusts (seed {SEED}: one realisation, on the ideal plant; the realistic plant and the spread over "
-        f"{CAMPAIGN_SEEDS} seeds follow below). Attitude error: the rotation angle between actual and reference "
-        "attitude (the references keep the attitude level).",
+        f"{CAMPAIGN_SEEDS} seeds follow below). Attitude off the reference: the rotation angle between actual and "
+        "reference attitude (the references keep the attitude level); attitude vs target: the same angle against "
+        "the attitude the controllers target (`controllers.targets.attitude_target`: the reference on the tilted "
+        "airframe, the bank that vectors the thrust on the flat one).",
         "",
-        "| scenario | airframe | controller | pos. RMSE [cm] | max pos. [cm] | att. RMSE [deg] | max att. [deg] | "
-        "saturated [s] | solve median / p95 / max [ms] | deadline misses | fallbacks |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scenario | airframe | controller | pos. RMSE [cm] | max pos. [cm] | att. off reference RMSE / max [deg] | "
+        "att. vs target RMSE [deg] | saturated [s] | solve median / p95 / max [ms] | deadline misses | fallbacks |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     summary: dict[str, Any] = {}
     figures = []
@@ -177,7 +181,7 @@ def paper_section(out_dir: Path, progress: bool = True, airframe: Airframe | Non
         return float(np.mean(r.position_error[last]))
 
     lines += ["", "Figures: the path in the horizontal plane (or the position along the manoeuvre), the position "
-              "error and the attitude error against time.", ""]
+              "error and the attitude off the level reference against time.", ""]
     for label, fig in figures:
         lines += [f"![{label}]({fig})", ""]
     no_obs, with_obs = obs_runs[0][1], obs_runs[1][1]
@@ -192,7 +196,8 @@ def paper_section(out_dir: Path, progress: bool = True, airframe: Airframe | Non
         "![observer](mpc_observer.png)",
         "",
         "Reading: the tilted airframe generates lateral force without tilting, so it tracks the level-attitude "
-        "references with a small attitude error, while the flat one has to bank (large attitude error) and lags. "
+        "references with a small attitude error, while the flat one has to bank (far off the level reference, close to "
+        "its thrust-vectoring target) and lags. "
         "The LQR, designed at hover, has no preview of the reference; on the flat airframe it can only tilt "
         "once a position error has built up, hence its larger lag; the SE(3) controller feeds the reference's "
         "acceleration and the desired body rates forward and has no such lag. Per-run metrics: `runs/*/metrics.json`, "

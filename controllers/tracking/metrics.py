@@ -1,8 +1,14 @@
 """Closed-loop metrics users compare (:class:`TrackingMetrics`, written to ``metrics.json``).
 
     position_rmse [m], max_position_error [m]: |p - p_ref| over every plant sample;
-    attitude_rmse [rad], max_attitude_error [rad]: the rotation angle of R_ref^T R (full-pose error,
-        frame independent) over every plant sample;
+    attitude_rmse [rad], max_attitude_error [rad]: the rotation angle of R_target^T R (frame independent) over
+        every plant sample, against the attitude the controllers target
+        (:func:`controllers.targets.attitude_target`): the reference attitude on a full-pose vehicle, the
+        banked attitude that vectors the thrust along the required force on one that cannot hold it (a flat
+        hexarotor in a turn or in wind);
+    reference_attitude_rmse [rad], max_reference_attitude_error [rad]: the same angle against the reference's
+        own attitude (level at the reference yaw): how far from level a vehicle flew (equal to the two above on
+        a full-pose vehicle; None in a metrics file written before they existed);
     saturation_time [s], saturation_fraction: time with at least one working rotor at its speed limit
         (within 0.1 % of the omega^2 range; a rotor that failed mid-flight is not working from its failure on);
     solve_time_median / _p95 / _p99 / _max [s]: CPU time of the controller steps (the simulating thread's,
@@ -48,6 +54,7 @@ METRIC_UNITS: dict[str, str] = {
     "deadline_misses": "count", "deadline_miss_fraction": "1",
     "fallbacks": "count", "fallback_fraction": "1", "control_steps": "count", "duration": "s", "control_period": "s",
     "detection_time": "s", "false_detections": "count", "rotor_rate_rms": "1/s", "rotor_oscillation_hz": "Hz",
+    "reference_attitude_rmse": "rad", "max_reference_attitude_error": "rad",
 }
 TIMING_METRICS: frozenset[str] = frozenset({"solve_time_median", "solve_time_p95", "solve_time_p99", "solve_time_max",
                                             "step_wall_time_median", "step_wall_time_p99"})
@@ -86,6 +93,8 @@ class TrackingMetrics:
     false_detections: int = 0
     rotor_rate_rms: float = 0.0
     rotor_oscillation_hz: float | None = None
+    reference_attitude_rmse: float | None = None
+    max_reference_attitude_error: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Strict-JSON dict (the ``metrics`` of ``metrics.json``; NaN solve times, e.g. of a run without control
@@ -186,14 +195,19 @@ def failed_rotor_mask(sim: SimulationResult) -> np.ndarray:
 
 
 def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, reference_euler: np.ndarray,
-                    control_period: float, rules: OutcomeRules | None = None
+                    control_period: float, rules: OutcomeRules | None = None,
+                    target_euler: np.ndarray | None = None
                     ) -> tuple[TrackingMetrics, np.ndarray, np.ndarray, np.ndarray]:
     """Metrics of a closed-loop run against the reference sampled on ``sim.t``, and its outcome by ``rules``.
+    ``target_euler`` (M, 3) [rad]: the attitude the controllers target there
+    (:func:`controllers.targets.attitude_target`); None: the reference's own.
 
-    Returns (metrics, position error (M,) [m], attitude error (M,) [rad], solve times (K,) [s]).
+    Returns (metrics, position error (M,) [m], attitude error (M,) against the target [rad], solve times (K,)
+    [s]).
     """
     pos_err = np.linalg.norm(sim.position - reference_position, axis=1)
-    att_err = attitude_error_angle(sim.quaternion, reference_euler)
+    ref_att_err = attitude_error_angle(sim.quaternion, reference_euler)
+    att_err = ref_att_err if target_euler is None else attitude_error_angle(sim.quaternion, target_euler)
     dt = np.diff(sim.t)
     sat = saturation_mask(sim.omega_squared, sim.airframe, failed_rotor_mask(sim))[:-1]
     duration = float(sim.t[-1] - sim.t[0])
@@ -239,5 +253,7 @@ def compute_metrics(sim: SimulationResult, reference_position: np.ndarray, refer
         outcome_reason=reason,
         rotor_rate_rms=rate_rms,
         rotor_oscillation_hz=tone,
+        reference_attitude_rmse=float(np.sqrt(np.mean(ref_att_err**2))),
+        max_reference_attitude_error=float(np.max(ref_att_err)),
     )
     return metrics, pos_err, att_err, solve

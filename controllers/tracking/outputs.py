@@ -59,11 +59,13 @@ def write_run_files(result: TrackingResult, folder: Path, plots: bool = True) ->
         cols[f"ref_{axis}_m"] = result.reference_position[:, i]
     for i, name in enumerate(("roll", "pitch", "yaw")):
         cols[f"ref_{name}_rad"] = result.reference_euler[:, i]
+    for i, name in enumerate(("roll", "pitch", "yaw")):
+        cols[f"target_{name}_rad"] = result.target_euler[:, i]
     cols["position_error_m"] = result.position_error
     cols["attitude_error_rad"] = result.attitude_error
     log = sim.controller_log
     lower, upper = sim.airframe.rotor_limits()
-    extra = {name: cols[name] for name in cols if name.startswith("ref_") or name.endswith("_error_m")
+    extra = {name: cols[name] for name in cols if name.startswith(("ref_", "target_")) or name.endswith("_error_m")
              or name.endswith("_error_rad")}
     paths["npz"] = sim.to_npz(folder / "data.npz", extra={
         **extra, "control_t_s": np.array([e["t"] for e in log], dtype=float),

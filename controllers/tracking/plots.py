@@ -53,7 +53,7 @@ def run_figures(result: TrackingResult) -> dict[str, Any]:
     a1.plot(t, result.position_error * 100)
     a1.set_ylabel("|position error| [cm]")
     a2.plot(t, np.degrees(result.attitude_error))
-    a2.set_ylabel("attitude error [deg]")
+    a2.set_ylabel("attitude error vs target [deg]")
     a2.set_xlabel("time [s]")
     for a in (a1, a2):
         a.grid(True, alpha=0.3)
@@ -64,6 +64,8 @@ def run_figures(result: TrackingResult) -> dict[str, Any]:
     for i, (ax, lab) in enumerate(zip(axes, ("roll", "pitch", "yaw"), strict=True)):
         ax.plot(t, eul[:, i], label="actual")
         ax.plot(t, np.degrees(result.reference_euler[:, i]), "--", label="reference")
+        if not np.allclose(result.target_euler, result.reference_euler, atol=1e-9):
+            ax.plot(t, np.degrees(result.target_euler[:, i]), ":", label="controllers' target")
         ax.set_ylabel(f"{lab} [deg]")
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best")

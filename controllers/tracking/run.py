@@ -9,6 +9,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from controllers.targets import attitude_target
 from mrctrl.conventions import euler_state_to_quaternion_state
 from mrctrl.outcome import Outcome
 from mrctrl.references import reference_states
@@ -22,13 +23,16 @@ from .scenario import TrackingScenario
 @dataclass(frozen=True)
 class TrackingResult(Result):
     """A run (a :class:`mrctrl.results.Result`): its scenario, the simulation, the reference on the plant grid,
-    the error signals, the metrics; ``status`` is the run's :class:`~mrctrl.outcome.Outcome` and ``message``
-    its reason."""
+    the attitude the controllers target there (``target_euler`` (M, 3) [rad],
+    :func:`controllers.targets.attitude_target`: the reference attitude on a full-pose vehicle, the
+    thrust-vectoring bank on one that cannot hold it), the error signals (the attitude error against that
+    target), the metrics; ``status`` is the run's :class:`~mrctrl.outcome.Outcome` and ``message`` its reason."""
 
     scenario: TrackingScenario
     simulation: SimulationResult
     reference_position: np.ndarray
     reference_euler: np.ndarray
+    target_euler: np.ndarray
     position_error: np.ndarray
     attitude_error: np.ndarray
     solve_times: np.ndarray
@@ -65,7 +69,9 @@ def run_scenario(scenario: TrackingScenario, progress: bool = False, loop: str =
     sample = reference.sample(sim.t)
     ref_pos = np.asarray(sample.position, dtype=float)
     ref_eul = np.asarray(sample.euler, dtype=float)
-    metrics, pos_err, att_err, solve = compute_metrics(sim, ref_pos, ref_eul, controller.period, scenario.rules)
+    target = attitude_target(scenario.airframe, sample, sim.wind, sim.failures)
+    metrics, pos_err, att_err, solve = compute_metrics(sim, ref_pos, ref_eul, controller.period, scenario.rules,
+                                                       target_euler=target)
     if scenario.failure_detection == "detect":
         found, false = detection_metrics(getattr(controller, "detections", []), scenario.failures)
         metrics = dataclasses.replace(metrics, detection_time=found, false_detections=false)
@@ -75,4 +81,4 @@ def run_scenario(scenario: TrackingScenario, progress: bool = False, loop: str =
     notes = getattr(controller, "notes", ())
     if notes:
         metrics = dataclasses.replace(metrics, outcome_reason=f"{metrics.outcome_reason}; " + "; ".join(notes))
-    return TrackingResult(scenario, sim, ref_pos, ref_eul, pos_err, att_err, solve, metrics)
+    return TrackingResult(scenario, sim, ref_pos, ref_eul, target, pos_err, att_err, solve, metrics)

@@ -12,6 +12,7 @@ on a controller built for the airframe with that rotor failed takes over
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,7 +29,7 @@ from mrctrl.tabulated import load_reference_csv
 from mrctrl.validation import finite, positive
 from mrctrl.wind import parse_wind_spec
 
-from ..geometric import GeometricController
+from ..geometric import GeometricController, GeometricGains
 from ..indi import INDIController
 from ..latency import LatencyConfig
 from ..lqr import LQRController
@@ -100,6 +101,10 @@ class TrackingScenario:
         failure_detection: ``"oracle"`` (default): each failure is told ``detection_delay`` after it happens;
             ``"detect"``: the controller's :class:`~controllers.failure_detection.FailureDetector` decides (the
             events' ``detection_delay`` is then unused), with a controller ready for every single loss.
+        lateral_force_share: full pose only: the share of the airframe's lateral force at zero moment up to which
+            every controller keeps the reference attitude, tilting toward the demand beyond it
+            (:func:`controllers.targets.relieved_attitude`); ``math.inf`` keeps the level attitude whatever the
+            demand (the full-pose law without relief).
     """
 
     trajectory: Any = "figure8"
@@ -131,6 +136,7 @@ class TrackingScenario:
     motor_model: bool | None = None
     rotor_aerodynamics: bool = False
     failure_detection: str = "oracle"
+    lateral_force_share: float = 0.8
 
     def __post_init__(self) -> None:
         if isinstance(self.trajectory, str) and self.trajectory.lower().endswith(".csv"):
@@ -163,6 +169,11 @@ class TrackingScenario:
         if not isinstance(self.rotor_aerodynamics, bool):
             raise InputError(f"TrackingScenario.rotor_aerodynamics must be True or False, got "
                              f"{self.rotor_aerodynamics!r}")
+        share = self.lateral_force_share
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not share > 0:
+            raise InputError(f"TrackingScenario.lateral_force_share must be a number > 0 (math.inf: never tilt), "
+                             f"got {share!r}")
+        set_(self, "lateral_force_share", float(share))
         if self.authority_threshold is not None:
             set_(self, "authority_threshold", check_authority_threshold(self.authority_threshold))
         try:
@@ -276,6 +287,7 @@ class TrackingScenario:
     def _controller_for(self, airframe: Airframe, reference: Any) -> Any:
         threshold = self.authority_threshold
         latency = self.latency()
+        share = self.lateral_force_share
         base, _, inner = self.controller.partition("+")
         observer: Any = self.observer
         if inner == "indi" and self.observer:
@@ -283,11 +295,12 @@ class TrackingScenario:
         if base == "lqr":
             outer: Any = LQRController(airframe, reference, period=self.lqr_period, observer=observer,
                                        authority_threshold=threshold, latency=latency,
-                                       motor_model=self.uses_motor_model)
+                                       motor_model=self.uses_motor_model, lateral_force_share=share)
         elif base == "se3":
             outer = GeometricController(airframe, reference, period=self.lqr_period, observer=observer,
                                         authority_threshold=threshold, latency=latency,
-                                        motor_model=self.uses_motor_model)
+                                        motor_model=self.uses_motor_model,
+                                        gains=GeometricGains(lateral_force_share=share))
         else:
             outer = None
         if outer is not None:
@@ -295,7 +308,8 @@ class TrackingScenario:
         return NMPC(airframe, horizon=self.horizon, dt=self.dt, reference=reference, solver=self.solver,
                     weights=self.weights, observer=self.observer, control_period=self.mpc_period,
                     authority_threshold=threshold, latency=latency, motor_model=self.uses_motor_model,
-                    rotor_aerodynamics=self.rotor_aerodynamics)
+                    rotor_aerodynamics=self.rotor_aerodynamics,
+                    lateral_force_share=None if math.isinf(share) else share)
 
     @property
     def uses_motor_model(self) -> bool:
@@ -374,4 +388,5 @@ def scenario_dict(s: TrackingScenario) -> dict[str, Any]:
         "latency_compensation": s.latency_compensation,
         "motor_model": s.uses_motor_model,
         "rotor_aerodynamics": s.rotor_aerodynamics if s.controller == "mpc" else None,
+        "lateral_force_share": None if math.isinf(s.lateral_force_share) else s.lateral_force_share,
     }
