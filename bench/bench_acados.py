@@ -658,6 +658,7 @@ def report(args: argparse.Namespace, horizons: list[int], sides: dict[int, dict[
     med: dict[int, tuple[float, float, float]] = {}
     for N in horizons:
         s = sides[N]
+        wrapper_name = s["info"]["wrapper"]
         m_wall = np.concatenate([x["wall"] for x in s["mrctrl"]]) * 1e3
         m_back = np.concatenate([x["backend"] for x in s["mrctrl"]]) * 1e3
         a_wall = np.concatenate([x["wall"] for x in s["acados"]]) * 1e3
@@ -695,7 +696,9 @@ def report(args: argparse.Namespace, horizons: list[int], sides: dict[int, dict[
         per_round = ", ".join(f"{np.median(m['wall']) * 1e3:.2f}/{np.median(a['wall']) * 1e3:.2f}"
                               for m, a in zip(s["mrctrl"], s["acados"], strict=True))
         notes.append(f"N = {N}: {steps} steps x {args.rounds} rounds (medians per round, mrctrl/acados [ms]: "
-                     f"{per_round}); mrctrl replay = closed loop to "
+                     f"{per_round}); p99 [ms]: mrctrl step {np.percentile(m_wall, 99):.2f}, acados "
+                     f"{wrapper_name} step {np.percentile(a_wall, 99):.2f}, acados C {np.percentile(a_c, 99):.2f}; "
+                     f"acados C > 20 ms: {int(np.sum(a_c > PERIOD * 1e3))}; mrctrl replay = closed loop to "
                      f"{s['replay_vs_loop']:.1e}, identical over rounds to {runs_same:.1e}; "
                      f"{failures}; steps with an input bound active: {at_bound} "
                      f"(applied input), {plan_at_bound} (anywhere in the plan); "

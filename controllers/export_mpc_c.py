@@ -148,7 +148,8 @@ _RESULT_FIELDS: tuple[tuple[str, str, str | None, str], ...] = (
     ("iterations", "int", None, "QPs solved (SQP iterations); 0 when the state was refused"),
     ("second_attempt", "int", None, "1 when the last QP ran HPIPM's robust mode"),
     ("riccati", "int", None,
-     "1: the last QP was answered by the Riccati active-set solver; 2: HPIPM's answer, polished by it; 0: HPIPM's"),
+     "1: the last QP was answered by the Riccati active-set solver; 3: by its interior-point phase (polished); "
+     "2: HPIPM's answer, polished by it; 0: HPIPM's"),
 )
 
 
@@ -521,8 +522,8 @@ class CStepResult:
     """One step of the C controller (a :class:`~mrctrl.protocols.ControlOutput`): the command (n,)
     [rad^2/s^2], its :class:`MPCStatus` and :class:`FallbackSource`, the disturbance used (6,), the cost, QPs
     solved, the certificate's residuals, whether HPIPM's robust mode ran, where the last QP's answer came from
-    (``riccati``: 1 the Riccati active-set solver of :mod:`controllers.mpc.riccati`, 2 HPIPM's polished by it, 0
-    HPIPM's), and the wall time of the ctypes call [s]."""
+    (``riccati``: 1 the Riccati active-set solver of :mod:`controllers.mpc.riccati`, 3 its interior-point phase
+    (polished), 2 HPIPM's polished by it, 0 HPIPM's), and the wall time of the ctypes call [s]."""
 
     omega_squared: np.ndarray
     status: MPCStatus

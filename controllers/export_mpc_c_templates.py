@@ -676,7 +676,7 @@ int main(int argc, char **argv) {
             sum += times[k * n + i];
             checksum += r.omega_squared[0];
             if (k == 0 && r.status >= 0 && r.status < 9) counts[r.status]++;
-            if (k == 0) riccati += r.riccati == 1;
+            if (k == 0) riccati += r.riccati == 1 || r.riccati == 3;
         }
         means[k] = sum / (double) n;
         total += sum;

@@ -240,12 +240,12 @@ int main(void) {
     # with a rate limit (no active-set solver, only the QP without inequalities) 3 m off and climbing at 4 m/s:
     # that answer is outside the rotor limits, so HPIPM must run, and cannot
     ("rate_limit", "3, -3, -3, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0", ("solver_failed", "hover", 4096, 0)),
-    # the Riccati active-set solver's answers need no HPIPM workspace: at the hover point, and 0.5 m off (18
-    # rotor limits active in the plan; 1 m off, with the position weight of 400, takes it more than 10 changes)
+    # the Riccati solver's answers need no HPIPM workspace: at the hover point (its active-set method), 0.5 m and
+    # 3 m off (18 and more rotor limits active in the plan: more changes than the active-set method is given, so
+    # its interior-point phase answers)
     ("radial20", "0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0", ("success", "none", 4096, 1)),
-    ("radial20", "0.5, -0.5, -0.5, 1, 0, 0, 0, 0, 0, 1.3, 0, 0, 0", ("success", "none", 4096, 1)),
-    # 3 m off the active-set solver gives up (10 changes of its active set), and HPIPM cannot run
-    ("radial20", "3, -3, -3, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0", ("solver_failed", "hover", 4096, 0)),
+    ("radial20", "0.5, -0.5, -0.5, 1, 0, 0, 0, 0, 0, 1.3, 0, 0, 0", ("success", "none", 4096, 3)),
+    ("radial20", "3, -3, -3, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0", ("success", "none", 4096, 3)),
 ])
 def test_too_small_a_workspace_is_a_solver_failure_not_a_crash(built, tmp_path, name, state, expected):
     export = built[name]

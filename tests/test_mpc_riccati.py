@@ -135,6 +135,51 @@ def test_active_set_solver_gives_daqps_box_constrained_minimiser(N, nw, seed):
         assert _call(f, A, B, c, q, r, lo, hi, wrong, 0)[4][0].item() == 1.0  # one solve, not checked
 
 
+@pytest.mark.parametrize("N, nw, seed, width",
+                         [(15, 6, 21, 0.5), (30, 6, 22, 0.1), (20, 5, 23, 0.05), (12, 8, 24, 0.2)])
+def test_interior_point_phase_gives_daqps_minimiser_when_the_changes_run_out(N, nw, seed, width):
+    """One active-set change allowed from a wrong seed: without the interior-point phase not ok; with it the
+    answer is DAQP's minimiser (dense, independent) and meets the KKT conditions with its multipliers; boxes down
+    to 5 % of the unconstrained step (most bounds active) and some narrow boxes (lo = hi) that the method holds
+    at their value."""
+    rng = np.random.default_rng(seed)
+    A, B, c, q, r, Q, R, P = _problem(rng, N, nw=nw)
+    r *= 5.0
+    _, dU0, _ = _kkt(A, B, c, q, r, Q, R, P, N)
+    w = width * np.abs(dU0).mean()
+    lo, hi = np.full((nw, N), -w), np.full((nw, N), w)
+    lo[:, ::3] = -2 * w
+    lo[0, 2] = hi[0, 2] = 0.3 * w  # narrow boxes
+    lo[1, 4] = hi[1, 4] = -0.7 * w
+    H, g, Aeq, beq, u_cols, x_cols = _dense(A, B, c, q, r, Q, R, P, N)
+    lb, ub = np.full(H.shape[0], -np.inf), np.full(H.shape[0], np.inf)
+    lb[u_cols], ub[u_cols] = lo.T.ravel(), hi.T.ravel()
+    z = qpsolvers.solve_qp(H, g, A=Aeq, b=beq, lb=lb, ub=ub, solver="daqp", primal_tol=1e-12)
+    dU_ref = z[u_cols].reshape(N, nw).T
+    wrong = np.where(rng.random((nw, N)) < 0.5, 1.0, -1.0)
+    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong, 1)[4][0].item() == 0.0
+    ipm = compile_function(lq_function(N, Q, R, P, 1, placeholder=True),
+                           patch=lambda src: patch_lq(src, lq_source(N, Q, R, P, 1, interior_point=30)))
+    dX, dU, lam, lam_u, info = _call(ipm, A, B, c, q, r, lo, hi, wrong, 1)
+    assert info[0].item() == 1.0 and info[2].item() >= 1  # answered, by the interior-point phase
+    scale = np.abs(dU_ref).max()
+    np.testing.assert_allclose(dU, dU_ref, rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(dX, z[x_cols].reshape(N, Q.size).T, rtol=0, atol=1e-7 * np.abs(dX).max())
+    assert np.all(dU >= lo - 1e-12) and np.all(dU <= hi + 1e-12)
+    assert dU[0, 2] == lo[0, 2] and dU[1, 4] == lo[1, 4]
+    # the KKT conditions with the returned multipliers (the step's certificate checks the same): complementarity
+    # (the polished answer is exact at its bounds, with zero multipliers elsewhere; where the polish needs more
+    # changes than it is given, the tight interior point is the answer, its multipliers within rounding of it)
+    lam_scale = max(1.0, np.abs(lam).max())
+    narrow = lo == hi
+    gap = np.where(lam_u > 0, lam_u * (hi - dU), -lam_u * (dU - lo))
+    assert np.abs(gap[~narrow]).max() <= 1e-9 * lam_scale * w
+    for k in range(N):
+        Bk = B[:, k * nw:(k + 1) * nw]
+        np.testing.assert_allclose(R * dU[:, k] + r[:, k] + Bk.T @ lam[:, k] + lam_u[:, k], 0,
+                                   atol=1e-9 * max(1.0, np.abs(lam).max()))
+
+
 def test_c_recursion_reports_a_non_positive_input_hessian_and_non_finite_data():
     rng = np.random.default_rng(5)
     N = 4
@@ -228,13 +273,22 @@ def test_active_bounds_exactly_as_the_dense_rti(name):
             assert sum(v for k, v in raws.items() if k.endswith("active-set polish")) >= 50, raws
 
 
-def test_step_hands_the_qp_to_hpipm_when_the_active_set_solver_gives_up():
+def test_step_takes_the_interior_point_phase_or_hpipm_when_the_active_set_method_gives_up(monkeypatch):
+    """A hard QP (far off, rotor limits active): the active-set changes run out; the compiled solver's interior-
+    point phase answers, its answer certified; without that phase HPIPM answers (polished); both are the QP's
+    minimiser, so the steps agree."""
+    import controllers.mpc.step as step
+
     af = AF["radial20"]
-    mpc = NMPC(af, reference=Hover(), control_period=0.02)
-    r = mpc.solve(0.0, np.array([3.0, -3.0, -3.0, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0]))
-    assert r.status is MPCStatus.SUCCESS and r.raw_status.startswith("hpipm") and "polish" in r.raw_status
+    x = np.array([3.0, -3.0, -3.0, 1, 0, 0, 0, 0, 0, 4, 0, 0, 0])
+    r = NMPC(af, reference=Hover(), control_period=0.02).solve(0.0, x)
+    assert r.status is MPCStatus.SUCCESS and r.raw_status == "riccati interior point + active-set polish: KKT certified"
     assert np.isclose(r.predicted_inputs.max(), af.omega_max**2, rtol=1e-9)  # rotor limits are active
-    assert NMPC(af, reference=Hover()).solve(0.0, np.zeros(12)).raw_status.startswith("riccati")
+    monkeypatch.setattr(step, "INTERIOR_POINT_ITERATIONS", 0)
+    h = NMPC(af, reference=Hover(), control_period=0.02).solve(0.0, x)
+    assert h.status is MPCStatus.SUCCESS and h.raw_status.startswith("hpipm") and "polish" in h.raw_status
+    np.testing.assert_allclose(r.predicted_inputs, h.predicted_inputs, rtol=0, atol=1e-7 * af.omega_max**2)
+    assert NMPC(af, reference=Hover()).solve(0.0, np.zeros(12)).raw_status.startswith("riccati active set")
 
 
 def test_coupled_constraints_try_the_qp_without_inequalities_first():

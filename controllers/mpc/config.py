@@ -112,9 +112,9 @@ class MPCConfig:
         substeps: RK4 steps per shooting interval (the model's ``rk4_step(dt, substeps)``).
         weights: cost weights.
         solver: one of :data:`SOLVER_NAMES` (``"fast"``: real-time iteration, the whole step compiled, the QP
-            solved on the OCP structure by Riccati recursions, HPIPM when needed; ``"rti-dense"``: the same
-            iterate with a condensed QP and DAQP from Python; ``"ipopt"``: warm-started IPOPT; ``"sqp"``:
-            sqpmethod + HPIPM with Gauss-Newton Hessian; ``"fatrop"``).
+            solved on the OCP structure by Riccati recursions (active set, then interior point), HPIPM when
+            needed; ``"rti-dense"``: the same iterate with a condensed QP and DAQP from Python; ``"ipopt"``:
+            warm-started IPOPT; ``"sqp"``: sqpmethod + HPIPM with Gauss-Newton Hessian; ``"fatrop"``).
         control_period: controller period [s] (the :class:`~mrctrl.protocols.Controller` ``period``);
             ``None`` means ``dt``. When it differs from ``dt`` the warm start is the previous plan
             interpolated at the new time.

@@ -26,13 +26,15 @@ an exception raised by the solver call      SOLVER_FAILED  SOLVER_FAILED  SOLVER
 
 The compiled real-time iteration (solver ``"fast"``, :mod:`controllers.mpc.step`) solves one sparse OCP QP
 per step inside a compiled CasADi Function, first by the Riccati active-set solver
-(:mod:`controllers.mpc.riccati`), with HPIPM only when that answer is not certified; the Function's outputs do
+(:mod:`controllers.mpc.riccati`: an active-set method, then an interior-point phase), with HPIPM only when that
+answer is not certified; the Function's outputs do
 not include HPIPM's return code; the status comes from a KKT certificate of the returned iterate, computed in the
 same call (primal residual of the constraints and bounds; stationarity and complementarity with the solver's
 multipliers; tolerances :data:`controllers.mpc.step.CERTIFICATE_TOLERANCE`), after a second HPIPM attempt in
 "robust" mode when the first ("speed") is not certified. ``raw_status`` names the answer's source: ``"riccati
-active set: KKT certified"``, ``"hpipm: ..."``, ``"hpipm (robust mode): ..."``, with ``" + active-set polish"``
-when HPIPM's answer was polished. What each HPIPM return code becomes through it:
+active set: KKT certified"``, ``"riccati interior point + active-set polish: ..."`` (the compiled solver's
+interior-point phase after its active-set changes ran out), ``"hpipm: ..."``, ``"hpipm (robust mode): ..."``,
+with ``" + active-set polish"`` when HPIPM's answer was polished. What each HPIPM return code becomes through it:
 
 =============================================== ============================================================
 HPIPM return code (``d_ocp_qp_ipm_get_status``) MPCStatus of the step (from the certificate)

@@ -15,13 +15,20 @@ sign of its bound, a free input is fixed at a bound it violates; a set that the 
 QP's KKT point. The compiled step (:mod:`controllers.mpc.step`) starts it from the warm start's active set (the
 previous plan's inputs at a bound): in tracking no bound is active and it is one recursion; where rotor limits
 become active or inactive it takes a few. Its answer passes the step's KKT certificate (the one HPIPM's answers
-pass) or the step hands the QP to HPIPM, and then polishes HPIPM's answer with it, started from the bounds HPIPM
+pass) or the step hands the QP to HPIPM (after the interior-point phase below), and then polishes HPIPM's answer
+with it, started from the bounds HPIPM
 found. The answer is the QP's minimiser to rounding: an active-set answer, exact at the bounds, where HPIPM's
 interior point stays near them.
 
 Limits: only the stages' input boxes (with a tilt bound or a rate limit between stages the step runs it with no
 active-set change: the QP without inequalities, kept when it meets them). At most ``iterations`` changes of the
-set (cycling is possible in theory; the step then runs HPIPM).
+set. The primal-dual update is not monotone, and on QPs with most bounds active and a badly conditioned
+condensed Hessian (the motor-lag OCP on the active-bounds stress case) it cycles; in the compiled step a
+Mehrotra interior-point method on the input boxes then runs, each Newton system one Riccati solve with the
+barrier's diagonal added to R (``riccati.c``), and its answer seeds the active-set method again, which returns
+the exact minimiser; only when that fails too does the step run HPIPM. The CasADi form has no interior-point
+phase (the uncompiled step hands those QPs to HPIPM, polished by the active-set method to the same
+minimiser).
 
 The method is ``riccati.c``, compiled into the step's library: CasADi generates the step with a placeholder
 Function (:func:`lq_function`; the same method in CasADi, unrolled, is what runs when the step is not compiled
@@ -50,12 +57,13 @@ _SOURCE = Path(__file__).with_name("riccati.c")
 def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: int = 0,
                 placeholder: bool = False) -> ca.Function:
     """``mrctrl_lq_solve``: (A (nx, nx N), B (nx, nw N), c (nx, N), q (nx, N), r (nw, N), lo (nw, N), hi (nw, N),
-    seed (nw, N), limit) -> (dX (nx, N), dU (nw, N), lam (nx, N), lam_u (nw, N), info (2)) as in ``riccati.c``,
+    seed (nw, N), limit) -> (dX (nx, N), dU (nw, N), lam (nx, N), lam_u (nw, N), info (3)) as in ``riccati.c``,
     written in CasADi (SX stage Functions called N times per solve, the ``iterations`` + 1 solves of the
     active-set method unrolled): the step's uncompiled form and the reference the tests hold the C code to.
     ``limit`` (at most ``iterations``) is the number of active-set changes this call allows; ``info`` = [ok,
-    active-set changes]; ok is 1 when the answer is finite and (with ``limit`` > 0) the active set stood (the C
-    code also requires every pivot of the input Hessians to be positive).
+    active-set changes, interior-point iterations (always 0 here: only the C code has that phase)]; ok is 1
+    when the answer is finite and (with ``limit`` > 0) the active set stood (the C code also requires every
+    pivot of the input Hessians to be positive).
 
     With ``placeholder`` the body is zeros and ok = 0 (the step then runs HPIPM): the form compiled and patched
     by :func:`patch_lq` (generating the recursion's CasADi code only to replace it would cost compile time), so
@@ -71,7 +79,7 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
         # on no non-constant argument (e.g. a zero seed), and the C body would then never be called
         ok = ca.fmin(ca.fabs(ins[0][0, 0]), 0)
         return ca.Function(LQ_FUNCTION_NAME, ins, [ca.MX.zeros(nx, N), ca.MX.zeros(nw, N), ca.MX.zeros(nx, N),
-                                                   ca.MX.zeros(nw, N), ca.vertcat(ok, 0)], *names,
+                                                   ca.MX.zeros(nw, N), ca.vertcat(ok, 0, 0)], *names,
                            {"never_inline": True})
     # one backward stage with the inputs where `fixed` is 1 held at `value` (R diagonal: they drop out)
     Ps, ps = ca.SX.sym("P", nx, nx), ca.SX.sym("p", nx)
@@ -145,7 +153,7 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
     finite = ca.fabs(ca.sum1(ca.vec(dXm)) + ca.sum1(ca.vec(dUm)) + ca.sum1(ca.vec(lamm)) + ca.sum1(ca.vec(lam_um))) \
         < ca.inf
     ok = finite if iterations == 0 else ca.if_else(limit > 0, ca.logic_and(finite, stood), finite)
-    return ca.Function(LQ_FUNCTION_NAME, ins, [dXm, dUm, lamm, lam_um, ca.vertcat(ok, changes)], *names,
+    return ca.Function(LQ_FUNCTION_NAME, ins, [dXm, dUm, lamm, lam_um, ca.vertcat(ok, changes, 0)], *names,
                        {"never_inline": True})
 
 
@@ -155,13 +163,14 @@ def _c_array(name: str, values: np.ndarray) -> str:
 
 
 def lq_source(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: int = 0,
-              thread_local: bool = True) -> str:
-    """The C of ``riccati.c`` for this OCP: the sizes, the active-set changes allowed, the weights as exact
+              thread_local: bool = True, interior_point: int = 0) -> str:
+    """The C of ``riccati.c`` for this OCP: the sizes, the active-set changes allowed, the interior-point
+    iterations after they ran out (``interior_point``; 0: none, the call is then not ok), the weights as exact
     constants and the recursion. With ``thread_local`` False its storage is plain static (the C export: one
     instance, no TLS)."""
     Q, R, P = np.asarray(Q, float), np.asarray(R, float), np.asarray(P, float)
     head = (f"#define MRCTRL_LQ_N {int(N)}\n#define MRCTRL_LQ_NX {Q.size}\n#define MRCTRL_LQ_NW {R.size}\n"
-            f"#define MRCTRL_LQ_ITERATIONS {int(iterations)}\n"
+            f"#define MRCTRL_LQ_ITERATIONS {int(iterations)}\n#define MRCTRL_LQ_IPM {int(interior_point)}\n"
             + ("" if thread_local else "#define MRCTRL_LQ_STORAGE static\n")
             + _c_array("mrctrl_lq_q", Q) + _c_array("mrctrl_lq_r", R) + _c_array("mrctrl_lq_p", P))
     return head + _SOURCE.read_text()

@@ -28,16 +28,20 @@ One call per control step (``Function.buffer()``, the Function kept alive next t
 7. **QP solve**, first by the **Riccati active-set solver** of :mod:`controllers.mpc.riccati` (``riccati.c``
    compiled into the step): the QP over the stages' input bounds by Riccati recursions with a set of inputs
    fixed at their bounds, a primal-dual active-set method started from the warm start's active set (the
-   inputs of the previous plan at a bound); in tracking no bound is active and it is one recursion, O(N). Its
+   inputs of the previous plan at a bound); in tracking no bound is active and it is one recursion, O(N). When
+   its changes run out (:data:`ACTIVE_SET_ITERATIONS`; it does not converge on QPs where most bounds are active
+   and the condensed Hessian is badly conditioned) the same C code runs Mehrotra's interior-point method on the
+   input boxes, each Newton system one Riccati solve with the barrier's diagonal added to R
+   (:data:`INTERIOR_POINT_ITERATIONS`), and polishes its answer by the active-set method. Its
    answer, with the multipliers of the shooting constraints and of the fixed bounds, passes the same **KKT
    certificate** as HPIPM's (primal residual; stationarity and complementarity) or is not used. With a tilt
    bound or a rate limit between stages it tries the QP without inequalities only. When that answer is not
    certified: CasADi's ``hpipm`` conic (OCP structure N, nx, nu, ng) in its "robust" mode (:data:`HPIPM_RETRY`)
-   when the active-set solver gave up (the QP is a hard one), else (a tilt bound or a rate limit between stages)
-   first in its "speed" mode from mu0 = 1e-3 (:data:`HPIPM_FIRST`), its certificate and, only when that fails,
-   in "robust" mode (CasADi switches, so a branch not taken costs nothing); HPIPM's answer **polished** by the
-   active-set solver from the bounds it found (an interior point ends near, not at, a
-   weakly active bound: up to 5e-4 of omega_max^2 off on the active-bounds stress case), kept when certified;
+   when the active-set solver and its interior-point phase gave up (the QP is a hard one), else (a tilt bound
+   or a rate limit between stages) first in its "speed" mode from mu0 = 1e-3 (:data:`HPIPM_FIRST`), its
+   certificate and, only when that fails, in "robust" mode (CasADi switches, so a branch not taken costs nothing);
+   HPIPM's answer **polished** by the active-set solver from the bounds it found (an interior point ends near, not
+   at, a weakly active bound: up to 5e-4 of omega_max^2 off on the active-bounds stress case), kept when certified;
    the status comes from the certificate (:mod:`controllers.mpc.results`), since HPIPM's return code is not an
    output of a compiled Function;
 8. the full step: the new plan ``X + dX``, ``U + dU`` and its cost.
@@ -98,17 +102,26 @@ or take long, when many constraints are active (a tilt bound, a rate limit, satu
 converges there. After the active-set solver gave up it is the only HPIPM attempt."""
 QP_PATHS: tuple[str, ...] = ("active-set", "hpipm+polish", "hpipm")
 """How the step solves its QP (:class:`StructuredRTI`'s ``qp_path``): ``"active-set"`` (the default) the Riccati
-active-set solver first, HPIPM (then polished by that solver) only when its answer is not certified;
+active-set solver first (its interior-point phase when the changes run out), HPIPM (then polished by that solver)
+only when its answer is not certified;
 ``"hpipm+polish"`` HPIPM first, polished; ``"hpipm"`` HPIPM alone (the step before the active-set solver). The
 last two are for comparisons (bench/bench_mpc.py) and tests."""
 _HPIPM_INF = 1e4  # bound magnitude standing for "unbounded" inside HPIPM (steps are O(1) in these units)
-ACTIVE_SET_ITERATIONS = 10
-"""Active-set changes the Riccati active-set solver may make (:mod:`controllers.mpc.riccati`) before the step
-hands the QP to HPIPM: from the warm start's active set it takes 0 in tracking and 1-3 where rotor limits become
-active or inactive. Each change is one Riccati recursion (~0.04 ms at N = 20, 0.15 ms at N = 80). On the
-benchmarks' stress case (nearly every input of the plan at a bound) it answers 428 of 600 steps at N = 80
-within 10 changes; the others would need up to ~60, and allowing 30 answered 30 more steps but made the
-failing ones slower than HPIPM's robust attempt alone (median step 1.2 ms, HPIPM alone 12.4 ms)."""
+ACTIVE_SET_ITERATIONS = 6
+"""Active-set changes the Riccati QP solver may make (:mod:`controllers.mpc.riccati`) before its interior-point
+phase takes over: from the warm start's active set it takes 0 in tracking and 1-3 where rotor limits become
+active or inactive. Each change is one Riccati recursion (~0.04 ms at N = 20, 0.3 ms at N = 80 with motor
+states). On the benchmarks' stress case with motor states (N = 80, nearly every input of the plan at a bound) the
+active-set method does not converge on about a third of the QPs however many changes it gets; 10 changes (the
+limit before the interior-point phase, when HPIPM took over) answered 285 of 400 steps, 6 answer 269 and 4
+answer 248, and the interior-point phase the rest: 10 changes gave 5 misses of the 20 ms period (p99 20.7 ms),
+6 give none (p99 13.5 ms, max 14.0 ms), 4 none (p99 12.9 ms) but more steps at ~10 ms (2026-12-25)."""
+INTERIOR_POINT_ITERATIONS = 30
+"""Interior-point iterations the Riccati QP solver may take after its active-set changes ran out
+(:mod:`controllers.mpc.riccati`: Mehrotra's method on the input boxes, two Riccati passes per iteration, the
+second over the first's factors), before its answer seeds the active-set method again; the step hands the QP to
+HPIPM only when that fails. On the motor-lag OCP's stress case it takes 8-20 iterations, then 1-3 changes. 0
+turns the phase off."""
 POLISH_ITERATIONS = 5
 """Active-set changes allowed when polishing HPIPM's answer (started from the bounds HPIPM found: 0-2 changes)."""
 POLISH_MARGIN = 1e-6
@@ -446,7 +459,9 @@ class StructuredRTI:
 
         def patch_riccati(code: str) -> str:
             return patch_lq(code, lq_source(self.N, self.ocp.Q, self.ocp.R[self.working], self.ocp.P,
-                                            self.active_set_iterations, thread_local=persistent))
+                                            self.active_set_iterations, thread_local=persistent,
+                                            interior_point=INTERIOR_POINT_ITERATIONS if self.active_set_iterations
+                                            else 0))
 
         optional = [patch_riccati, patch_hpipm_projections] + ([] if self.state_bounds else [patch_hpipm_free_states])
         for patch in optional + ([patch_hpipm_persistent] if persistent else []):
@@ -710,7 +725,8 @@ class StructuredRTI:
             lam_a_ = ca.vertcat(ca.vec(lam_), 0)[[int(i) for i in lam_of]]
             lam_x_ = ca.vertcat(ca.vec(lam_u_), 0)[[int(i) for i in lamx_of]]
             primal_, dual_ = certificate(z_, lam_a_, lam_x_, *data_)
-            return z_, primal_, dual_, ca.logic_and(info_[0] > 0.5, certified(z_, primal_, dual_))
+            good_ = ca.logic_and(info_[0] > 0.5, certified(z_, primal_, dual_))
+            return z_, primal_, dual_, good_, info_[2] > 0.5
 
         passed = [ca.MX.sym("z", nv), ca.MX.sym("primal"), ca.MX.sym("dual")]
 
@@ -721,7 +737,7 @@ class StructuredRTI:
                 return [z_, primal_, dual_, ca.MX(0)], certified(z_, primal_, dual_)
             seed = ca.reshape(((z_ >= a_in[5] - POLISH_MARGIN) - (z_ <= a_in[4] + POLISH_MARGIN))[
                 [u_of[k] + i for k in range(N) for i in range(nw)]], nw, N)
-            zp, primal_p, dual_p, ok = active_set(seed, a_in, lq_in, min(POLISH_ITERATIONS, iterations))
+            zp, primal_p, dual_p, ok, _ = active_set(seed, a_in, lq_in, min(POLISH_ITERATIONS, iterations))
             out = [ca.if_else(ok, zp, z_), ca.if_else(ok, primal_p, primal_), ca.if_else(ok, dual_p, dual_), 2 * ok]
             return out, ca.logic_or(ok, certified(z_, primal_, dual_))
 
@@ -748,20 +764,22 @@ class StructuredRTI:
         # the first attempt: the active-set solver from the warm start's active set (the inputs of the previous
         # plan at a bound); its answer is the QP's minimiser when certified, HPIPM runs only when it is not
         seed_w = (hi_w <= 0) - (lo_w >= 0) if iterations else ca.MX.zeros(nw, N)
-        z_lq, primal_lq, dual_lq, use_lq = active_set(seed_w, data, lq_args, iterations)
+        z_lq, primal_lq, dual_lq, use_lq, interior = active_set(seed_w, data, lq_args, iterations)
         keep_lq = ca.Function("mpc_step_qp_lq", passed + a_in + lq_in, passed + [0, 1])
         # a Switch again: HPIPM is evaluated only when the active-set answer is not certified
         z, primal, dual, second_, source = ca.Function.if_else(
             "mpc_step_qp_solve", keep_lq, hpipm_hard if iterations else hpipm)(
             use_lq, z_lq, primal_lq, dual_lq, *data, *lq_args)
+        source = ca.if_else(ca.logic_and(use_lq, interior), 3, source)  # the interior-point phase answered
         return self._finish(ins, names, Xw, Uw, targets, u_ref, z, primal, dual, second_, source, x_of, u_of, w)
 
     def _finish(self, ins: list[ca.MX], names: list[str], Xw: ca.MX, Uw: ca.MX, targets: ca.MX, u_ref: ca.MX,
                 z: ca.MX, primal: ca.MX, dual: ca.MX, second: ca.MX, source: ca.MX, x_of: list[int | None],
                 u_of: list[int], w: list[int]) -> ca.Function:
         """Step 7 of :meth:`build_function`: the full step from the QP's answer ``z`` (``second``: HPIPM's robust
-        mode ran; ``source``: 0 HPIPM's answer, 1 the active-set solver's, 2 HPIPM's polished by it), its cost and
-        ``info``; the Function."""
+        mode ran; ``source``: 0 HPIPM's answer, 1 the active-set solver's, 2 HPIPM's polished by it, 3 the
+        Riccati solver's interior-point phase polished by its active-set method), its cost and ``info``; the
+        Function."""
         ocp, N, nx, nu = self.ocp, self.N, self.nx, self.nu
         nv = int(z.numel())
         # ---------------------------------------------------------------- 7. the full step and its cost
@@ -887,6 +905,7 @@ class StructuredRTI:
         primal, dual, _, finite, second, source = (float(v) for v in info)
         hpipm = f"hpipm ({HPIPM_RETRY[0]} mode)" if second > 0.5 else "hpipm"
         attempt = ("riccati active set" if 0.5 < source < 1.5 else
+                   "riccati interior point + active-set polish" if source > 2.5 else
                    f"{hpipm} + active-set polish" if source > 1.5 else hpipm)
         if finite < 0.5 or not (math.isfinite(primal) and math.isfinite(dual)):
             return MPCStatus.NUMERICAL_ERROR, f"{attempt}: non-finite QP solution"
