@@ -9,11 +9,12 @@
                  [--sensor-noise SIGMA] [--quiet] [--overwrite] --out DIR
 
 Writes the run folder ``DIR`` in one piece (files staged, ``manifest.json`` last): ``metrics.json`` (the
-outcome, position_rmse [m], attitude_rmse [rad], max_position_error [m], max_attitude_error [rad],
+outcome, position_rmse [m], attitude_rmse [rad] and max_attitude_error [rad] against the attitude the
+controllers target, reference_attitude_rmse [rad] against the level reference, max_position_error [m],
 saturation_time [s], solve_time_median/p95/p99/max [s], deadline_misses, fallbacks, fallback_fraction, ...),
-``data.npz``/``data.csv`` (trajectory, reference, errors, units in the column names), ``controller_log.csv``
-and the plots. A non-empty ``DIR`` is refused unless ``--overwrite`` and it holds an earlier run; it is checked
-before the run starts.
+``data.npz``/``data.csv`` (trajectory, reference, target attitude, errors, units in the column names),
+``controller_log.csv`` and the plots. A non-empty ``DIR`` is refused unless ``--overwrite`` and it holds an
+earlier run; it is checked before the run starts.
 
 Exit code: 0 completed, 3 degraded (many fallbacks or, with ``--delay measured``, missed deadlines), 4 failed
 (tracking lost, crashed, diverged, controller error; a one-line warning says why), 2 bad input.
