@@ -39,13 +39,14 @@
 
    The primal-dual update is not monotone: on QPs where most bounds are active and the condensed Hessian is badly
    conditioned (the motor-lag OCP with the rotor limits active on most inputs: 8-430 of 480 inputs free at the
-   optimum, condition ~1e11) it cycles, and from any seed it needs tens to hundreds of changes. When it has used
+   optimum, condition ~1e11) it wanders between sets, and from any seed it needs tens to hundreds of changes. When it has used
    up its changes (and MRCTRL_LQ_IPM > 0), Mehrotra's predictor-corrector interior-point method runs on the box
    constraints in the inputs' space: the states follow the inputs through the dynamics exactly (a forward pass;
    the reduced gradient g = R u + r + B' lam by the adjoint recursion), and the Newton system
    (H + Sigma) du = rhs of the reduced Hessian H plus the barrier's diagonal Sigma = z_l / s_l + z_h / s_h is one
-   Riccati solve of this LQ problem with R + Sigma, no defects and no state gradient. Two solves per iteration
-   (predictor and corrector), a step to 0.995 of the boundary; it stops when the mean complementarity is below
+   Riccati solve of this LQ problem with R + Sigma, no defects and no state gradient: a full solve for the
+   predictor, the vector passes over its factors for the corrector (mrctrl_lq_resolve), a step to 0.995 of the
+   boundary; it stops when the mean complementarity is below
    MRCTRL_LQ_IPM_MU. Its answer then seeds the active-set method (an input at a bound where its multiplier
    exceeds its slack), which gives the exact minimiser in a few changes. Where that polish fails (a degenerate
    bound), the method continues to a complementarity of MRCTRL_LQ_IPM_TIGHT and its point is the answer, with

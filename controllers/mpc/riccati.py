@@ -23,7 +23,7 @@ interior point stays near them.
 Limits: only the stages' input boxes (with a tilt bound or a rate limit between stages the step runs it with no
 active-set change: the QP without inequalities, kept when it meets them). At most ``iterations`` changes of the
 set. The primal-dual update is not monotone, and on QPs with most bounds active and a badly conditioned
-condensed Hessian (the motor-lag OCP on the active-bounds stress case) it cycles; in the compiled step a
+condensed Hessian (the motor-lag OCP on the active-bounds stress case) it does not settle; in the compiled step a
 Mehrotra interior-point method on the input boxes then runs, each Newton system one Riccati solve with the
 barrier's diagonal added to R (``riccati.c``), and its answer seeds the active-set method again, which returns
 the exact minimiser; only when that fails too does the step run HPIPM. The CasADi form has no interior-point
