@@ -299,15 +299,20 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    ipopt = next((r for r in rows if r["solver"] == "ipopt"), None)
-    ref = float(np.median(ipopt["solve"])) if ipopt else math.nan
-    lines = ["| solver | build [s] | median [ms] | p95 [ms] | p99 [ms] | max [ms] | median / IPOPT | "
+    def ipopt_ref(solver: str) -> float:
+        """IPOPT's median [s] on the same OCP: ``ipopt:motor`` for a ``:motor`` solver, else ``ipopt``."""
+        name = "ipopt:motor" if "motor" in solver.split(":")[1:] else "ipopt"
+        ipopt = next((r for r in rows if r["solver"] == name), None)
+        return float(np.median(ipopt["solve"])) if ipopt else math.nan
+
+    lines = ["| solver | build [s] | median [ms] | p95 [ms] | p99 [ms] | max [ms] | median / IPOPT (same OCP) | "
              "misses (> 20 ms) | fallbacks | pos. RMSE [mm] | max pos. err. [mm] |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s = r["solve"] * 1e3
         m = r["metrics"]
         med = float(np.median(s))
+        ref = ipopt_ref(r["solver"])
         lines.append(
             f"| {r['solver']} | {r['build_s']:.2f} | {med:.2f} | {np.percentile(s, 95):.2f} | "
             f"{np.percentile(s, 99):.2f} | {s.max():.2f} | {med / (ref * 1e3):.3f} | {m.deadline_misses} | "
