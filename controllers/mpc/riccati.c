@@ -139,6 +139,39 @@ static inline double mrctrl_dot(const mrctrl_col *a, const mrctrl_col *b) {
 }
 
 
+/* the multipliers of the shooting constraints at the states dX and inputs dU: lam_{N-1} = P dx_N + q_N,
+   lam_{k-1} = Q dx_k + q_k + A_k' lam_k (into lam); and per input the row R du + r + B' lam: with `fix`, the
+   multipliers of the fixed bounds -(R du + r + B' lam) (the stationarity of a fixed input's row; 0 for a free
+   one), without it the reduced gradient of the cost in every input (into out) */
+static void mrctrl_lq_adjoint(const double** arg, const double *dX, const double *dU, const signed char *fix,
+                              double *lam, double *out) {
+  const double *A = arg[0], *B = arg[1], *q = arg[3], *r = arg[4];
+  mrctrl_col P[LQ_NX], Ak[LQ_NX], Bk[LQ_NW], x;
+  int i, j, k;
+  for (j = 0; j < LQ_NX; ++j) P[j] = mrctrl_load(mrctrl_lq_p + j * LQ_NX);
+  x = mrctrl_combine(mrctrl_load(q + (LQ_N - 1) * LQ_NX), P, dX + (LQ_N - 1) * LQ_NX, 1, LQ_NX);
+  mrctrl_store(lam + (LQ_N - 1) * LQ_NX, &x);
+  for (k = LQ_N - 1; k >= 0; --k) {
+    const double *ak = A + k * LQ_NX * LQ_NX, *bk = B + k * LQ_NX * LQ_NW;
+    mrctrl_col l_k = x;  /* lam_k */
+    for (i = 0; i < LQ_NW; ++i) {
+      int m = k * LQ_NW + i;
+      if (fix && !fix[m]) { out[m] = 0.0; continue; }
+      Bk[i] = mrctrl_load(bk + i * LQ_NX);
+      if (fix)
+        out[m] = -(mrctrl_lq_r[i] * dU[m] + r[m] + mrctrl_dot(Bk + i, &l_k));
+      else
+        out[m] = mrctrl_lq_r[i] * dU[m] + r[m] + mrctrl_dot(Bk + i, &l_k);
+    }
+    if (k == 0) break;
+    for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
+    for (i = 0; i < LQ_NX; ++i)
+      lam[(k - 1) * LQ_NX + i] = q[(k - 1) * LQ_NX + i] + mrctrl_lq_q[i] * dX[(k - 1) * LQ_NX + i]
+                                 + mrctrl_dot(Ak + i, &l_k);
+    x = mrctrl_load(lam + (k - 1) * LQ_NX);
+  }
+}
+
 /* one solve with the active set `fix` (+1 at hi, -1 at lo, 0 free); returns 0 when a pivot was not positive */
 static int mrctrl_lq_solve_set(const double** arg, double** res, const signed char fix[LQ_N][LQ_NW]) {
   const double *A = arg[0], *B = arg[1], *c = arg[2], *q = arg[3], *r = arg[4], *lo = arg[5], *hi = arg[6];
@@ -288,26 +321,7 @@ static int mrctrl_lq_solve_set(const double** arg, double** res, const signed ch
     mrctrl_store(dX + k * LQ_NX, &y);
     x = y;
   }
-  /* multipliers: lam_{N-1} = P dx_N + q_N, lam_{k-1} = Q dx_k + q_k + A_k' lam_k; for a fixed input
-     lam_u = -(R du + r + B' lam) (the stationarity of its row) */
-  for (j = 0; j < LQ_NX; ++j) P[j] = mrctrl_load(mrctrl_lq_p + j * LQ_NX);
-  x = mrctrl_combine(mrctrl_load(q + (LQ_N - 1) * LQ_NX), P, dX + (LQ_N - 1) * LQ_NX, 1, LQ_NX);
-  mrctrl_store(lam + (LQ_N - 1) * LQ_NX, &x);
-  for (k = LQ_N - 1; k >= 0; --k) {
-    const double *ak = A + k * LQ_NX * LQ_NX, *bk = B + k * LQ_NX * LQ_NW;
-    mrctrl_col l_k = x;  /* lam_k */
-    for (i = 0; i < LQ_NW; ++i) {
-      if (!fix[k][i]) { lam_u[k * LQ_NW + i] = 0.0; continue; }
-      Bk[i] = mrctrl_load(bk + i * LQ_NX);
-      lam_u[k * LQ_NW + i] = -(mrctrl_lq_r[i] * dU[k * LQ_NW + i] + r[k * LQ_NW + i] + mrctrl_dot(Bk + i, &l_k));
-    }
-    if (k == 0) break;
-    for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
-    for (i = 0; i < LQ_NX; ++i)
-      lam[(k - 1) * LQ_NX + i] = q[(k - 1) * LQ_NX + i] + mrctrl_lq_q[i] * dX[(k - 1) * LQ_NX + i]
-                                 + mrctrl_dot(Ak + i, &l_k);
-    x = mrctrl_load(lam + (k - 1) * LQ_NX);
-  }
+  mrctrl_lq_adjoint(arg, dX, dU, (const signed char *) fix, lam, lam_u);
   return ok;
 }
 
@@ -348,11 +362,10 @@ MRCTRL_LQ_STORAGE double mrctrl_ip_u[LQ_NU_ALL], mrctrl_ip_g[LQ_NU_ALL], mrctrl_
 /* the reduced gradient g = R u + r + B_k' lam_k of the QP's cost at the inputs u: the states by the forward pass
    from dx_0 = 0, the multipliers by the adjoint recursion */
 static void mrctrl_lq_gradient(const double** arg, const double *u, double *x, double *l, double *g) {
-  const double *A = arg[0], *B = arg[1], *c = arg[2], *q = arg[3], *r = arg[4];
-  mrctrl_col Ak[LQ_NX], Bk[LQ_NW], P[LQ_NX], y, zero;
+  const double *A = arg[0], *B = arg[1], *c = arg[2];
+  mrctrl_col Ak[LQ_NX], Bk[LQ_NW], y;
   int i, j, k;
-  for (i = 0; i < LQ_NV; ++i) zero.v[i] = (mrctrl_v2) {0.0, 0.0};
-  y = zero;
+  for (i = 0; i < LQ_NV; ++i) y.v[i] = (mrctrl_v2) {0.0, 0.0};
   for (k = 0; k < LQ_N; ++k) {
     const double *ak = A + k * LQ_NX * LQ_NX, *bk = B + k * LQ_NX * LQ_NW;
     for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
@@ -361,22 +374,7 @@ static void mrctrl_lq_gradient(const double** arg, const double *u, double *x, d
     y = mrctrl_combine(y, Bk, u + k * LQ_NW, 1, LQ_NW);
     mrctrl_store(x + k * LQ_NX, &y);
   }
-  for (j = 0; j < LQ_NX; ++j) P[j] = mrctrl_load(mrctrl_lq_p + j * LQ_NX);
-  y = mrctrl_combine(mrctrl_load(q + (LQ_N - 1) * LQ_NX), P, x + (LQ_N - 1) * LQ_NX, 1, LQ_NX);
-  mrctrl_store(l + (LQ_N - 1) * LQ_NX, &y);
-  for (k = LQ_N - 1; k >= 0; --k) {
-    const double *ak = A + k * LQ_NX * LQ_NX, *bk = B + k * LQ_NX * LQ_NW;
-    mrctrl_col l_k = mrctrl_load(l + k * LQ_NX);
-    for (i = 0; i < LQ_NW; ++i) {
-      Bk[i] = mrctrl_load(bk + i * LQ_NX);
-      g[k * LQ_NW + i] = mrctrl_lq_r[i] * u[k * LQ_NW + i] + r[k * LQ_NW + i] + mrctrl_dot(Bk + i, &l_k);
-    }
-    if (k == 0) break;
-    for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
-    for (i = 0; i < LQ_NX; ++i)
-      l[(k - 1) * LQ_NX + i] = q[(k - 1) * LQ_NX + i] + mrctrl_lq_q[i] * x[(k - 1) * LQ_NX + i]
-                               + mrctrl_dot(Ak + i, &l_k);
-  }
+  mrctrl_lq_adjoint(arg, x, u, 0, l, g);
 }
 
 /* the last solve (mrctrl_lq_solve_set) again with the input gradient r, no defects, no state gradient and the same
@@ -571,7 +569,7 @@ static int mrctrl_lq_ipm_answer(const double** arg, double** res) {
 
 static int mrctrl_lq_riccati(const double** arg, double** res) {
   MRCTRL_LQ_STORAGE signed char fix[LQ_N][LQ_NW];
-  const double *lo = arg[5], *hi = arg[6], *seed = arg[7];
+  const double *seed = arg[7];
   int limit;
   double *dU, *lam_u, total = 0.0;
   int i, j, k, ok = 1, changes = 0, exhausted = 0, ipm = 0;
