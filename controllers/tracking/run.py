@@ -69,7 +69,8 @@ def run_scenario(scenario: TrackingScenario, progress: bool = False, loop: str =
     sample = reference.sample(sim.t)
     ref_pos = np.asarray(sample.position, dtype=float)
     ref_eul = np.asarray(sample.euler, dtype=float)
-    target = attitude_target(scenario.airframe, sample, sim.wind, sim.failures)
+    target = attitude_target(scenario.airframe, sample, sim.wind, sim.failures,
+                             authority_threshold=scenario.authority_threshold)  # the controllers' verdict
     metrics, pos_err, att_err, solve = compute_metrics(sim, ref_pos, ref_eul, controller.period, scenario.rules,
                                                        target_euler=target)
     if scenario.failure_detection == "detect":
