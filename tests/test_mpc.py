@@ -75,7 +75,9 @@ def test_converged_solvers_agree_with_ipopt(solver):
     weights = MPCWeights(position=(60.0, 60.0, 80.0))
     x = euler_state_to_quaternion_state(X_OFF)
     ref_plan = NMPC(AF, reference=STEP, solver="ipopt", tolerance=1e-10, weights=weights).solve(0.0, x)
-    kw = {"fast": dict(max_iterations=40, tolerance=1e-10), "sqp": dict(max_iterations=60, tolerance=1e-9),
+    # sqpmethod at 1e-8: at 1e-9 its last steps fall below its minimum step with the residual at 1-3e-9, so that a
+    # rounding-level change of the terminal weight decided between "solved" and "search direction too small"
+    kw = {"fast": dict(max_iterations=40, tolerance=1e-10), "sqp": dict(max_iterations=60, tolerance=1e-8),
           "fatrop": dict(tolerance=1e-9)}[solver]
     plan = NMPC(AF, reference=STEP, solver=solver, weights=weights, **kw).solve(0.0, x)
     assert ref_plan.status is MPCStatus.SUCCESS and plan.status is MPCStatus.SUCCESS

@@ -67,6 +67,34 @@ def test_shooting_step_with_motor_states_converges_to_the_lagged_rigid_body(af):
     assert errors[0] / errors[1] > 8 and errors[1] / errors[2] > 8
 
 
+@pytest.mark.parametrize("motor", [False, True], ids=["euler", "motor-states"])
+def test_stage_jacobians_against_central_differences_and_their_pattern(motor):
+    """The stage linearisation's A and B (reverse-mode Jacobians) against central differences of the shooting
+    step at random points in wind and disturbance; every entry outside ``jacobian_pattern`` is an exact zero
+    (the Riccati recursions and the QP skip them), and with motor states about half of A is such a zero."""
+    ocp = TrackingOCP(HEXA, MPCConfig(motor_model=motor, compile=False))
+    a_pat, b_pat = ocp.jacobian_pattern
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x = ocp.hover_state() + np.concatenate([rng.normal(0, 0.2, N_EULER_STATES), np.zeros(ocp.n_motor)])
+        if motor:
+            x[N_EULER_STATES:] *= rng.uniform(0.8, 1.2, ocp.n_motor)
+        u = ocp.u_hover_n * rng.uniform(0.8, 1.2, ocp.nu)
+        wind, dist = rng.normal(0, 2, 3), rng.normal(0, 0.5, 6)
+        _, A, B = (np.array(v) for v in ocp.stage_linearization(x, u, wind, dist))
+        assert not A[~a_pat].any() and not B[~b_pat].any()
+
+        def f(x_, u_, wind=wind, dist=dist):
+            return np.array(ocp.step(x_, u_, wind, dist)).ravel()
+        h = 1e-6
+        A_fd = np.column_stack([(f(x + h * e, u) - f(x - h * e, u)) / (2 * h) for e in np.eye(ocp.nx)])
+        B_fd = np.column_stack([(f(x, u + h * e) - f(x, u - h * e)) / (2 * h) for e in np.eye(ocp.nu)])
+        np.testing.assert_allclose(A, A_fd, rtol=0, atol=1e-7 * max(1.0, np.abs(A).max()))
+        np.testing.assert_allclose(B, B_fd, rtol=0, atol=1e-7 * max(1.0, np.abs(B).max()))
+    if motor:
+        assert a_pat.mean() < 0.55
+
+
 def test_configuration_and_refusals():
     with pytest.raises(InputError, match="motor_model needs the airframe's motor dynamics"):
         NMPC(airframes.default(motor=None), motor_model=True)

@@ -180,6 +180,54 @@ def test_interior_point_phase_gives_daqps_minimiser_when_the_changes_run_out(N, 
                                    atol=1e-9 * max(1.0, np.abs(lam).max()))
 
 
+def _structured(rng, N, nw=6):
+    """A problem whose A_k and B_k have the motor-state OCP's kind of structural zeros (18 states: the last nw
+    rows of A diagonal, columns of the first three states unit vectors; B's last rows diagonal) and their
+    patterns."""
+    nx = 12 + nw
+    a_pat = np.ones((nx, nx), bool)
+    a_pat[12:, :] = np.eye(nx, dtype=bool)[12:, :]
+    a_pat[:, :3] = np.eye(nx, dtype=bool)[:, :3]
+    a_pat[3:6, 5:9] = False
+    b_pat = np.ones((nx, nw), bool)
+    b_pat[12:, :] = np.eye(nw, dtype=bool)
+    A, B, c, q, r, Q, R, P = _problem(rng, N, nx=nx, nw=nw)
+    A *= np.tile(a_pat, (1, N))
+    B *= np.tile(b_pat, (1, N))
+    return (A, B, c, q, r, Q, R, P), a_pat, b_pat
+
+
+@pytest.mark.parametrize("N, nw, seed", [(6, 6, 31), (20, 4, 32)])
+def test_jacobian_patterns_skip_only_exact_zeros(N, nw, seed):
+    """With the stage matrices' patterns the recursions skip their structural zeros: the same numbers bit for bit
+    as without them, in the QP without inequalities (against the dense KKT solution too) and in the active-set
+    method and its interior-point phase with most bounds active; a pattern of the wrong shape is refused."""
+    rng = np.random.default_rng(seed)
+    (A, B, c, q, r, Q, R, P), a_pat, b_pat = _structured(rng, N, nw)
+    dX, dU, lam = _kkt(A, B, c, q, r, Q, R, P, N)
+    free = [np.full((nw, N), -1e9), np.full((nw, N), 1e9), np.zeros((nw, N))]
+    w = 0.1 * np.abs(dU).mean()
+    tight = [np.full((nw, N), -w), np.full((nw, N), w), np.where(rng.random((nw, N)) < 0.5, 1.0, -1.0)]
+
+    def compiled(**patterns):
+        return compile_function(lq_function(N, Q, R, P, 1, placeholder=True), patch=lambda src: patch_lq(
+            src, lq_source(N, Q, R, P, 1, interior_point=30, **patterns)))
+
+    plain, masked = compiled(), compiled(a_pattern=a_pat, b_pattern=b_pat)
+    for bounds in (free, tight):
+        want, got = _call(plain, A, B, c, q, r, *bounds, 1), _call(masked, A, B, c, q, r, *bounds, 1)
+        assert got[4][0].item() == 1.0
+        for a, b in zip(want, got, strict=True):
+            assert np.array_equal(a, b)
+    got = _call(masked, A, B, c, q, r, *free, 1)
+    scale = max(1.0, np.abs(dX).max(), np.abs(lam).max())
+    for g, ref in zip(got[:3], (dX, dU, lam), strict=True):
+        np.testing.assert_allclose(g, ref, rtol=0, atol=1e-9 * scale)
+    assert "MRCTRL_LQ_A_COLUMNS" in lq_source(N, Q, R, P, a_pattern=a_pat)
+    with pytest.raises(ValueError, match="MRCTRL_LQ_B_COLUMNS"):
+        lq_source(N, Q, R, P, b_pattern=b_pat[:, :-1])
+
+
 def test_c_recursion_reports_a_non_positive_input_hessian_and_non_finite_data():
     rng = np.random.default_rng(5)
     N = 4

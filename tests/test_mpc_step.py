@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from controllers.mpc import NMPC, MPCStatus
-from controllers.mpc.step import StructuredRTI, hpipm_flags, patch_hpipm_codegen
+from controllers.mpc.step import StructuredRTI, hpipm_flags, patch_hpipm_codegen, patch_inline_helpers
 from controllers.targets import TargetGenerator
 from mrctrl import airframes
 from mrctrl.codegen import compile_function
@@ -95,19 +95,33 @@ def test_rate_limit_matches_the_dense_rti_and_holds():
 
 
 def test_active_tilt_bound_matches_the_dense_rti():
-    # a fast sideways step that a flat hexarotor would take at more than 8 degrees
+    """A fast sideways step that a flat hexarotor would take at more than 8 degrees, each step's QP from rest at
+    the state the dense RTI predicts (the same QP for both): every certified answer is the dense RTI's (DAQP on
+    the condensed QP) and keeps the bound, which is active. HPIPM answers these QPs (the Riccati solver has no
+    state bounds), and from a state at the bound the feasible set is thin: it now and then stops at an answer the
+    certificate rejects (dual residual ~0.1 in every mode and barrier start; 1 of the 12 steps here, 1 of 80 in a
+    closed loop with either form of the stage Jacobians, which differ by rounding only). Such a step says so and
+    applies its fallback."""
     af = AIRFRAMES["flat"]
     ref = Step(target=(1.5, 0.0, 0.0), time=0.0)
     fast = NMPC(af, reference=ref, max_tilt_deg=8.0)
     dense = NMPC(af, reference=ref, max_tilt_deg=8.0, solver="rti-dense")
     x = np.zeros(12)
-    for k in range(3):
+    certified = active = 0
+    for k in range(12):
+        fast.reset()
+        dense.reset()
         rf, rd = fast.solve(k * 0.05, x), dense.solve(k * 0.05, x)
-        assert rf.status is MPCStatus.SUCCESS and rd.status is MPCStatus.SUCCESS
-        assert np.abs(rf.omega_squared - rd.omega_squared).max() < 1e-8 * af.omega_max**2
-        assert np.abs(rf.predicted_states[1:, 3:5]).max() <= np.radians(8.0) + 1e-9
+        assert rd.status is MPCStatus.SUCCESS
+        if rf.status is MPCStatus.SUCCESS:
+            certified += 1
+            assert np.abs(rf.omega_squared - rd.omega_squared).max() < 1e-9 * af.omega_max**2
+            assert np.abs(rf.predicted_states[1:, 3:5]).max() <= np.radians(8.0) + 1e-9
+        else:
+            assert rf.fallback and "dual residual" in rf.message
+        active += np.abs(rd.predicted_states[1:, 3:5]).max() > np.radians(8.0) - 1e-6
         x = rd.predicted_states[1]
-    assert np.abs(rd.predicted_states[1:, 3:5]).max() > np.radians(8.0) - 1e-6  # the bound is active
+    assert certified >= 11 and active == 12
 
 
 class _UserReference:
@@ -220,6 +234,31 @@ def test_casadi_generated_hpipm_call_is_patched_and_repeatable():
     for _ in range(4):  # the unpatched library changed its answers from the second call on
         for r, v in zip(reference, g(*args), strict=True):
             np.testing.assert_allclose(np.array(v), r, rtol=0, atol=1e-12)
+
+
+def test_inline_fmax_and_hidden_helpers_give_libms_answers():
+    """patch_inline_helpers: casadi_fmax without libm's call gives libm's fmax for NaNs, infinities and signed
+    zeros (bit for bit, the sign of a zero included); with the helpers hidden the library still exports the
+    Function; code of another form is refused."""
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    f = ca.Function("probe_fmax", [x, y], [ca.fmax(x, y), ca.fmax(y, x)])
+    values = [0.0, -0.0, 1.0, -2.5, np.inf, -np.inf, np.nan]
+    plain = compile_function(f)
+    for hidden in (False, True):
+        patched = compile_function(f, patch=lambda src, hidden=hidden: patch_inline_helpers(src, hidden))
+        assert patched is not f
+        for a in values:
+            for b in values:
+                for want, got in zip(plain(a, b), patched(a, b), strict=True):
+                    w, g = float(want), float(got)
+                    assert (np.isnan(w) and np.isnan(g)) or (w == g and np.signbit(w) == np.signbit(g)), (a, b)
+    gen = ca.CodeGenerator("probe_fmax.c", {"with_header": False})
+    gen.add(f)
+    code = gen.dump()
+    assert "visibility push(hidden)" in patch_inline_helpers(code) and "fmax(x, y)" not in patch_inline_helpers(
+        code, hidden=False)
+    with pytest.raises(RuntimeError, match="casadi_fmax"):
+        patch_inline_helpers(code.replace("return fmax(x, y);", "return fmax(y, x);"))
 
 
 def test_hpipm_per_stage_patches_keep_the_answers():

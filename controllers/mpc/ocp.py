@@ -127,11 +127,16 @@ class TrackingOCP:
         # rotor that the trim stops; above the floor (every rotor at idle or faster) they are exact.
         v = ca.SX.sym("u_linearisation", self.nu)
         x_next_v = self.rk4(x, v * self.u_scale, wind, dist)
-        jac = ca.Function("mpc_stage_jacobians", [x, v, wind, dist],
-                          [ca.jacobian(x_next_v, x), ca.jacobian(x_next_v, v)])
+        # one Jacobian in [x, u] by reverse mode (nx adjoint sweeps): about 30 % fewer operations than CasADi's
+        # default choice (forward sweeps over the nx + nu columns), the same values to rounding
+        J = ca.jacobian(x_next_v, ca.vertcat(x, v), {"allow_forward": False})
+        jac = ca.Function("mpc_stage_jacobians", [x, v, wind, dist], [J[:, :self.nx], J[:, self.nx:]])
         floor = JACOBIAN_FLOOR_FRACTION**2
         x_lin = x if not self.n_motor else ca.vertcat(x[:N_EULER_STATES], ca.fmax(x[N_EULER_STATES:], floor))
         A, B = jac(x_lin, ca.fmax(un, floor), wind, dist)  # the rotors' speeds as states floored the same way
+        # where A_k and B_k can be nonzero at all (the structural pattern of the Jacobians; exact zeros elsewhere):
+        # the Riccati recursions of riccati.c skip the rest (about half of A with motor states)
+        self.jacobian_pattern = (np.array(ca.DM(A.sparsity(), 1)) != 0, np.array(ca.DM(B.sparsity(), 1)) != 0)
         self.stage_linearization = ca.Function(
             "mpc_stage_linearization", [x, un, wind, dist], [x_next, ca.densify(A), ca.densify(B)],
             ["x", "u_normalised", "wind", "disturbance"], ["x_next", "A", "B"], {"cse": True})

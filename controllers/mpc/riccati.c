@@ -54,7 +54,11 @@
 
    Every product is written over state-length columns held as NX/2 two-lane vectors (GCC/Clang vector
    extensions: SSE2 on x86-64, NEON on AArch64, scalar code elsewhere), out = sum_l M(:, l) s_l, so that the
-   compiler keeps a column in registers. The gains of the backward pass are kept in thread-local storage
+   compiler keeps a column in registers. Optional, MRCTRL_LQ_A_COLUMNS and MRCTRL_LQ_B_COLUMNS (initialisers of
+   NX and NW unsigned long long): bit l of entry j set where A_k(l, j), B_k(l, j) can be nonzero (the Jacobians'
+   structural pattern; the other entries must be exact zeros). The products with A and B skip the rest, and
+   A' P A and A' P B are formed as (P A)' A and (P A)' B (P symmetric) so that they too run over A's and B's
+   columns: about half of A is zero with motor states, and a third of the Riccati pass goes. The gains of the backward pass are kept in thread-local storage
    (MRCTRL_LQ_STORAGE, overridable). */
 #if !defined(__GNUC__)
 #error "riccati.c needs the GCC/Clang vector extensions"
@@ -91,6 +95,19 @@
 #define MRCTRL_LQ_IPM_START 0.1
 #define MRCTRL_LQ_IPM_NARROW 1e-9
 
+#ifdef MRCTRL_LQ_A_COLUMNS
+static const unsigned long long mrctrl_lq_a_columns[LQ_NX] = MRCTRL_LQ_A_COLUMNS;
+#define LQ_A_COLUMN(j) mrctrl_lq_a_columns[j]
+#else
+#define LQ_A_COLUMN(j) (~0ull)
+#endif
+#ifdef MRCTRL_LQ_B_COLUMNS
+static const unsigned long long mrctrl_lq_b_columns[LQ_NW] = MRCTRL_LQ_B_COLUMNS;
+#define LQ_B_COLUMN(j) mrctrl_lq_b_columns[j]
+#else
+#define LQ_B_COLUMN(j) (~0ull)
+#endif
+
 typedef double mrctrl_v2 __attribute__((vector_size(16)));
 
 typedef struct { mrctrl_v2 v[LQ_NV]; } mrctrl_col;  /* one state-length column */
@@ -125,6 +142,20 @@ static inline mrctrl_col mrctrl_combine(mrctrl_col acc, const mrctrl_col *M, con
   int i, l;
   for (l = 0; l < n; ++l) {
     mrctrl_v2 f = {s[l * stride], s[l * stride]};
+#pragma GCC unroll 16
+    for (i = 0; i < LQ_NV; ++i) acc.v[i] += M[l].v[i] * f;
+  }
+  return acc;
+}
+
+/* acc + sum_{l < NX, bit l of mask} M[l] s[l]: a product with a column s of A or B over its possible nonzeros (the
+   terms skipped are exact zeros: the same sum) */
+static inline mrctrl_col mrctrl_combine_nz(mrctrl_col acc, const mrctrl_col *M, const double *s,
+                                           unsigned long long mask) {
+  int i, l;
+  for (l = 0; l < LQ_NX; ++l) {
+    if (!((mask >> l) & 1ull)) continue;
+    mrctrl_v2 f = {s[l], s[l]};
 #pragma GCC unroll 16
     for (i = 0; i < LQ_NV; ++i) acc.v[i] += M[l].v[i] * f;
   }
@@ -177,8 +208,8 @@ static int mrctrl_lq_solve_set(const double** arg, double** res, const signed ch
   const double *A = arg[0], *B = arg[1], *c = arg[2], *q = arg[3], *r = arg[4], *lo = arg[5], *hi = arg[6];
   double *dX = res[0], *dU = res[1], *lam = res[2], *lam_u = res[3];
   mrctrl_col P[LQ_NX], p;                       /* value function of stage k + 1 (P by columns, symmetric) */
-  mrctrl_col Ak[LQ_NX], At[LQ_NX], Bk[LQ_NW];   /* the stage's A, A', B by columns */
-  mrctrl_col PA[LQ_NX], PB[LQ_NW], Pc, Y[LQ_NW], x, zero, hx_fixed;
+  mrctrl_col Ak[LQ_NX], Bk[LQ_NW];              /* the stage's A, B by columns */
+  mrctrl_col PA[LQ_NX], PAt[LQ_NX], PB[LQ_NW], Pc, Y[LQ_NW], x, zero, hx_fixed;  /* PAt: (P A)' by columns */
   double Huu[LQ_NW * LQ_NW], L[LQ_NW * LQ_NW], hu[LQ_NW], u[LQ_NW], v[LQ_NW];
   int i, j, l, k, ok = 1;
   for (i = 0; i < LQ_NV; ++i) zero.v[i] = (mrctrl_v2) {0.0, 0.0};
@@ -198,8 +229,8 @@ static int mrctrl_lq_solve_set(const double** arg, double** res, const signed ch
     for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
     for (j = 0; j < LQ_NW; ++j) Bk[j] = mrctrl_load(bk + j * LQ_NX);
     /* PA = P A, PB = P B, Pc = P c + p */
-    for (j = 0; j < LQ_NX; ++j) PA[j] = mrctrl_combine(zero, P, ak + j * LQ_NX, 1, LQ_NX);
-    for (j = 0; j < LQ_NW; ++j) PB[j] = mrctrl_combine(zero, P, bk + j * LQ_NX, 1, LQ_NX);
+    for (j = 0; j < LQ_NX; ++j) PA[j] = mrctrl_combine_nz(zero, P, ak + j * LQ_NX, LQ_A_COLUMN(j));
+    for (j = 0; j < LQ_NW; ++j) PB[j] = mrctrl_combine_nz(zero, P, bk + j * LQ_NX, LQ_B_COLUMN(j));
     Pc = mrctrl_combine(p, P, c + k * LQ_NX, 1, LQ_NX);
     /* Huu = R + B' P B, hu = r + B' Pc, and Hux' = A' P B (columns Y[i] = row i of Hux) */
     for (j = 0; j < LQ_NW; ++j) {
@@ -208,8 +239,8 @@ static int mrctrl_lq_solve_set(const double** arg, double** res, const signed ch
       hu[j] = r[k * LQ_NW + j] + mrctrl_dot(Bk + j, &Pc);
     }
     for (j = 0; j < LQ_NX; ++j)
-      for (i = 0; i < LQ_NX; ++i) At[j].v[i / 2][i % 2] = ak[i * LQ_NX + j];
-    for (i = 0; i < LQ_NW; ++i) Y[i] = mrctrl_combine(zero, At, (const double *) PB[i].v, 1, LQ_NX);
+      for (i = 0; i < LQ_NX; ++i) PAt[j].v[i / 2][i % 2] = PA[i].v[j / 2][j % 2];
+    for (i = 0; i < LQ_NW; ++i) Y[i] = mrctrl_combine_nz(zero, PAt, bk + i * LQ_NX, LQ_B_COLUMN(i));  /* (PA)' B */
     /* the fixed inputs (value v): their effect moves into hu (free rows) and into the gradient in x */
     hx_fixed = zero;
     for (i = 0; i < LQ_NW; ++i) {
@@ -282,9 +313,9 @@ static int mrctrl_lq_solve_set(const double** arg, double** res, const signed ch
       kff[i] = -kff[i];
     }
     if (k == 0) break;
-    /* value of stage k: P = Q + A' P A - Y' Y, p = q + A' Pc + Hux(fixed, :)' v - Y' y */
+    /* value of stage k: P = Q + A' P A - Y' Y (A' P A as (P A)' A), p = q + A' Pc + Hux(fixed, :)' v - Y' y */
     for (j = 0; j < LQ_NX; ++j) {
-      mrctrl_col col = mrctrl_combine(zero, At, (const double *) PA[j].v, 1, LQ_NX);
+      mrctrl_col col = mrctrl_combine_nz(zero, PAt, ak + j * LQ_NX, LQ_A_COLUMN(j));
       for (l = 0; l < LQ_NW; ++l) {
         double y = Y[l].v[j / 2][j % 2];
         mrctrl_v2 f = {-y, -y};
@@ -299,7 +330,7 @@ static int mrctrl_lq_solve_set(const double** arg, double** res, const signed ch
         P[j].v[i / 2][i % 2] = m;
         P[i].v[j / 2][j % 2] = m;
       }
-    p = mrctrl_combine(mrctrl_load(q + (k - 1) * LQ_NX), At, (const double *) Pc.v, 1, LQ_NX);
+    for (i = 0; i < LQ_NX; ++i) p.v[i / 2][i % 2] = q[(k - 1) * LQ_NX + i] + mrctrl_dot(Ak + i, &Pc);
     for (i = 0; i < LQ_NV; ++i) p.v[i] += hx_fixed.v[i];
     for (l = 0; l < LQ_NW; ++l) {
       mrctrl_v2 f = {-hu[l], -hu[l]};
@@ -381,7 +412,7 @@ static void mrctrl_lq_gradient(const double** arg, const double *u, double *x, d
    inputs fixed at 0: the backward pass over the vectors only (the factors kept), then the forward pass into du */
 static void mrctrl_lq_resolve(const double** arg, const double *r, const signed char fix[LQ_N][LQ_NW], double *du) {
   const double *A = arg[0], *B = arg[1];
-  mrctrl_col p, At[LQ_NX], Bk[LQ_NW], Ak[LQ_NX], x, zero;
+  mrctrl_col p, Bk[LQ_NW], Ak[LQ_NX], x, zero;
   double y[LQ_NW], kff[LQ_N][LQ_NW];
   int i, j, l, k;
   for (i = 0; i < LQ_NV; ++i) zero.v[i] = (mrctrl_v2) {0.0, 0.0};
@@ -404,9 +435,9 @@ static void mrctrl_lq_resolve(const double** arg, const double *r, const signed 
       kff[k][i] = -(w / L[i * LQ_NW + i]);
     }
     if (k == 0) break;
-    for (j = 0; j < LQ_NX; ++j)
-      for (i = 0; i < LQ_NX; ++i) At[j].v[i / 2][i % 2] = ak[i * LQ_NX + j];
-    p = mrctrl_combine(zero, At, (const double *) p.v, 1, LQ_NX);  /* p = A' p - Y' y */
+    for (j = 0; j < LQ_NX; ++j) Ak[j] = mrctrl_load(ak + j * LQ_NX);
+    for (i = 0; i < LQ_NX; ++i) x.v[i / 2][i % 2] = mrctrl_dot(Ak + i, &p);
+    p = x;  /* p = A' p - Y' y */
     for (l = 0; l < LQ_NW; ++l) {
       mrctrl_v2 f = {-y[l], -y[l]};
       for (i = 0; i < LQ_NV; ++i) p.v[i] += Y[l].v[i] * f;

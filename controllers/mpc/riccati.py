@@ -162,16 +162,33 @@ def _c_array(name: str, values: np.ndarray) -> str:
     return f"static const double {name}[{np.size(values)}] = {{{body}}};\n"
 
 
+def _column_masks(name: str, pattern: np.ndarray | None, shape: tuple[int, int]) -> str:
+    """``#define name {m_0, ..., m_{n-1}}``: bit l of m_j set where entry (l, j) of a stage matrix can be nonzero
+    (``pattern``; None or more than 64 rows: every entry, no define)."""
+    if pattern is None or shape[0] > 64:
+        return ""
+    pattern = np.asarray(pattern, dtype=bool)
+    if pattern.shape != shape:
+        raise ValueError(f"{name}: a pattern of shape {shape} is needed, got {pattern.shape}")
+    masks = [sum(1 << int(i) for i in np.flatnonzero(pattern[:, j])) for j in range(shape[1])]
+    return f"#define {name} {{{', '.join(f'{m:#x}ull' for m in masks)}}}\n"
+
+
 def lq_source(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: int = 0,
-              thread_local: bool = True, interior_point: int = 0) -> str:
+              thread_local: bool = True, interior_point: int = 0, a_pattern: np.ndarray | None = None,
+              b_pattern: np.ndarray | None = None) -> str:
     """The C of ``riccati.c`` for this OCP: the sizes, the active-set changes allowed, the interior-point
     iterations after they ran out (``interior_point``; 0: none, the call is then not ok), the weights as exact
     constants and the recursion. With ``thread_local`` False its storage is plain static (the C export: one
-    instance, no TLS)."""
+    instance, no TLS). ``a_pattern`` (nx, nx) and ``b_pattern`` (nx, nw), booleans: where the stage Jacobians
+    A_k and B_k can be nonzero (:attr:`TrackingOCP.jacobian_pattern`); the recursions skip the other entries,
+    which must be exact zeros (None: every entry is used)."""
     Q, R, P = np.asarray(Q, float), np.asarray(R, float), np.asarray(P, float)
     head = (f"#define MRCTRL_LQ_N {int(N)}\n#define MRCTRL_LQ_NX {Q.size}\n#define MRCTRL_LQ_NW {R.size}\n"
             f"#define MRCTRL_LQ_ITERATIONS {int(iterations)}\n#define MRCTRL_LQ_IPM {int(interior_point)}\n"
             + ("" if thread_local else "#define MRCTRL_LQ_STORAGE static\n")
+            + _column_masks("MRCTRL_LQ_A_COLUMNS", a_pattern, (Q.size, Q.size))
+            + _column_masks("MRCTRL_LQ_B_COLUMNS", b_pattern, (Q.size, R.size))
             + _c_array("mrctrl_lq_q", Q) + _c_array("mrctrl_lq_r", R) + _c_array("mrctrl_lq_p", P))
     return head + _SOURCE.read_text()
 

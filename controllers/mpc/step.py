@@ -16,15 +16,18 @@ One call per control step (``Function.buffer()``, the Function kept alive next t
    held; one gather with indices computed from the whole-interval shift), first node replaced by the
    measurement; from rest (states at the measurement, velocities zero, inputs at the targets) when no plan
    covers t;
-5. **linearisation** of the N shooting intervals (the model's RK4 step and its Jacobians, mapped);
+5. **linearisation** of the N shooting intervals (the model's RK4 step and its Jacobians in reverse mode,
+   mapped);
 6. **QP data** in the steps ``(du_0, dx_1, du_1, ..., du_{N-1}, dx_N)`` (dx_0 = 0: the measured state is
    not a variable): the Gauss-Newton (= exact, the cost is quadratic) Hessian blocks R, Q, P; the gradient
    at the warm start; the linearised shooting constraints ``dx_{k+1} = A_k dx_k + B_k du_k + gap_k`` as
-   HPIPM stage blocks; input bounds (with the rate limit to the previous command) and the tilt bound as
-   simple bounds; a rate limit between stages by carrying ``du_{k-1}`` as extra states (the usual
-   structure-preserving form) with ``|du_k - du_{k-1} + U_k - U_{k-1}| <= rate dt`` as stage constraints;
-   failed rotors are not variables (their input stays at zero). Every vector is one gather from a few
-   pooled MX matrices, so the generated C has loops whose size does not depend on N;
+   HPIPM stage blocks, over the entries of A_k and B_k that can be nonzero (``TrackingOCP.jacobian_pattern``;
+   the rest are exact zeros, about half of A_k with motor states); input bounds (with the rate limit to the
+   previous command) and the tilt bound as simple bounds; a rate limit between stages by carrying
+   ``du_{k-1}`` as extra states (the usual structure-preserving form) with
+   ``|du_k - du_{k-1} + U_k - U_{k-1}| <= rate dt`` as stage constraints; failed rotors are not variables
+   (their input stays at zero). Every vector is one gather from a few pooled MX matrices, so the generated C
+   has loops whose size does not depend on N;
 7. **QP solve**, first by the **Riccati active-set solver** of :mod:`controllers.mpc.riccati` (``riccati.c``
    compiled into the step): the QP over the stages' input bounds by Riccati recursions with a set of inputs
    fixed at their bounds, a primal-dual active-set method started from the warm start's active set (the
@@ -58,8 +61,9 @@ defects of CasADi 3.8's generated HPIPM call, and three more patches of that cal
 smaller (:meth:`StructuredRTI.codegen_patch`): no boxes on free states (:func:`patch_hpipm_free_states`),
 HPIPM's blocks kept between QPs (:func:`patch_hpipm_persistent`) and the stage blocks projected over their own
 columns (:func:`patch_hpipm_projections`); the answers are the same to rounding (bit for bit for the last
-two). The reference's parameters are constants of the Function: changing the NMPC's reference builds (or loads
-from the cache) another one. Without a C compiler the same
+two). :func:`patch_inline_helpers` makes CasADi's runtime helpers cheap to call (``fmax`` inline, the helpers
+hidden in the library: bit for bit the same). The reference's parameters are constants of the Function:
+changing the NMPC's reference builds (or loads from the cache) another one. Without a C compiler the same
 Function runs in CasADi's virtual machine, the active-set solver in CasADi and the hpipm plugin (slower, the same
 results).
 """
@@ -336,6 +340,40 @@ def patch_hpipm_persistent(source: str) -> str:
     return source[:start] + _HPIPM_KEEP + body + source[end:]
 
 
+_FMAX_LIBM = "  return fmax(x, y);\n#endif\n}"
+_FMAX_INLINE = ("  return x > y || y != y ? x : y;  /* mrctrl: fmax inline, as this libm's (y when equal, the "
+                "other one of a NaN) */\n#endif\n}")
+_HIDDEN_HELPERS = """#if defined(__GNUC__) && !defined(_WIN32)
+/* mrctrl: CasADi's runtime helpers hidden (inlined or called directly instead of through the PLT); its entry points
+   stay exported (CASADI_SYMBOL_EXPORT is visibility("default") with GCC_HASCLASSVISIBILITY) */
+#define GCC_HASCLASSVISIBILITY
+#pragma GCC visibility push(hidden)
+#endif
+"""
+
+
+def patch_inline_helpers(source: str, hidden: bool = True) -> str:
+    """Make CasADi's runtime helpers cheap to call: ``casadi_fmax`` without the call of libm's ``fmax`` (the same
+    result for every input, NaNs and signed zeros included, as glibc's), and with ``hidden`` the helpers hidden in
+    the shared library so that the compiler inlines them or calls them directly (in a shared library a global
+    function may be interposed, so every call went through the PLT and none was inlined). 3-5 % of the step at
+    N = 80. The C export takes only the first part (its symbols are the firmware's business). Refuses code of
+    another form (RuntimeError)."""
+    fmax = source.find("casadi_real casadi_fmax(casadi_real x, casadi_real y) {")
+    end = source.find("\n}\n", fmax) + 2  # the end of its body
+    if fmax < 0 or not source[fmax:end].endswith(_FMAX_LIBM):
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated casadi_fmax does not have the expected form; "
+                           "patch_inline_helpers knows CasADi 3.8")
+    source = source[:end - len(_FMAX_LIBM)] + _FMAX_INLINE + source[end:]
+    if not hidden:
+        return source
+    start = source.find("#ifndef casadi_real\n")
+    if start < 0 or "#include" in source[start:]:
+        raise RuntimeError(f"CasADi {ca.__version__}'s generated code has includes after its type definitions; "
+                           "patch_inline_helpers knows CasADi 3.8")
+    return source[:start] + _HIDDEN_HELPERS + source[start:]
+
+
 def _checked_qp_path(qp_path: str) -> str:
     if qp_path not in QP_PATHS:
         raise ValueError(f"qp_path must be one of {', '.join(QP_PATHS)}, got {qp_path!r}")
@@ -458,12 +496,17 @@ class StructuredRTI:
         source = patch_hpipm_codegen(source)  # required: CasADi 3.8's generated call is wrong without it
 
         def patch_riccati(code: str) -> str:
+            a_pattern, b_pattern = self.ocp.jacobian_pattern
             return patch_lq(code, lq_source(self.N, self.ocp.Q, self.ocp.R[self.working], self.ocp.P,
                                             self.active_set_iterations, thread_local=persistent,
                                             interior_point=INTERIOR_POINT_ITERATIONS if self.active_set_iterations
-                                            else 0))
+                                            else 0, a_pattern=a_pattern, b_pattern=b_pattern[:, self.working]))
 
-        optional = [patch_riccati, patch_hpipm_projections] + ([] if self.state_bounds else [patch_hpipm_free_states])
+        def inline_helpers(code: str) -> str:
+            return patch_inline_helpers(code, hidden=persistent)
+
+        optional = [patch_riccati, patch_hpipm_projections, inline_helpers] + (
+            [] if self.state_bounds else [patch_hpipm_free_states])
         for patch in optional + ([patch_hpipm_persistent] if persistent else []):
             try:  # speed only: code of another CasADi version is compiled as it is, with a warning
                 source = patch(source)
@@ -632,16 +675,23 @@ class StructuredRTI:
             col += nw
         nv = col
         dyn_rows: list[int] = []  # first row of each stage's shooting constraints
+        # only the entries of A_k and B_k that can be nonzero (the Jacobians' structural pattern: the others are
+        # exact zeros): about half of A_k with motor states, and the certificate's products shrink with them
+        a_pattern, b_pattern = ocp.jacobian_pattern
         for k in range(N):  # gap rows of stage k: A_k x_k + B_k u_k - x_{k+1} = -gap_k, then its constraints
             dyn_rows.append(row)
             nxt = nxs[k + 1]
             for i in range(nx):
                 if x_of[k] is not None:
                     for j in range(nx):
+                        if not a_pattern[i, j]:
+                            continue
                         a_rows.append(row + i)
                         a_cols.append(x_of[k] + j)
                         a_src.append(at("A", i, k * nx + j, nx))
                 for j, r_ in enumerate(w):
+                    if not b_pattern[i, r_]:
+                        continue
                     a_rows.append(row + i)
                     a_cols.append(u_of[k] + j)
                     a_src.append(at("B", i, k * nu + r_, nx))
