@@ -7,8 +7,8 @@ re-simulated -- and write ``report.md``, ``summary.json`` and figures.
 * :func:`campaign_statistics` (DataFrame) -> DataFrame, one row per group: the varying axes among
   controller, airframe, plant, delay, failure, trajectory and gust (controller and airframe always). Columns:
   ``runs``; ``with_result`` (runs whose ``status`` is ``ok``); ``errors`` (runs that raised or lost their
-  worker); per outcome (completed, landed runs included; degraded, tracking_lost, crashed, diverged,
-  controller_error) its count,
+  worker); per outcome (completed, landed runs included; degraded, tracking_lost, crashed, lost, diverged,
+  controller_error, battery_empty) its count,
   ``rate_OUTCOME`` (of the runs with a result) and the Wilson 95 % interval ``low_OUTCOME`` /
   ``high_OUTCOME`` (:func:`mrctrl.statistics.wilson_interval`), and the same for ``failed`` (every outcome of
   severity failed: the vehicle was lost) and ``survived`` (its complement, the survival rate after a rotor
@@ -50,9 +50,9 @@ TABLE_KIND, TABLE_SCHEMA = "mrctrl-campaign-results", 1
 REPORT_KIND, REPORT_SCHEMA = "mrctrl-campaign-report", 1
 GROUP_AXES: tuple[str, ...] = ("controller", "airframe", "plant", "delay", "failure", "trajectory", "gust")
 """The axes a report groups by (when they vary; controller and airframe always)."""
-OUTCOMES: tuple[str, ...] = ("completed", "degraded", "tracking_lost", "crashed", "diverged", "controller_error",
-                             "battery_empty")
-FAILED_OUTCOMES: tuple[str, ...] = ("tracking_lost", "crashed", "diverged", "controller_error", "battery_empty")
+OUTCOMES: tuple[str, ...] = ("completed", "degraded", "tracking_lost", "crashed", "lost", "diverged",
+                             "controller_error", "battery_empty")
+FAILED_OUTCOMES: tuple[str, ...] = ("tracking_lost", "crashed", "lost", "diverged", "controller_error", "battery_empty")
 """The outcomes of severity ``failed`` (:mod:`mrctrl.outcome`): the flight lost the vehicle."""
 WORST = 10
 
@@ -405,8 +405,8 @@ def report_markdown(df: Any, stats: Any, by: list[str], worst: Any, figures: dic
              f"({seeds[0]}..{seeds[-1]}); duration {how_long}. Table `{table}` written by mrctrl "
              f"{df.attrs.get('mrctrl_version')}; every number below is computed from it (nothing re-simulated).",
              "", f"Groups: {', '.join(by)}. Outcome rates are of the runs with a result, with Wilson 95 % "
-                 "intervals in brackets; `vehicle lost` counts tracking_lost, crashed, diverged and "
-                 "controller_error.", ""]
+                 "intervals in brackets; `vehicle lost` counts tracking_lost, crashed, lost, diverged, "
+                 "controller_error and battery_empty.", ""]
     lines += statistics_table(stats, by)
     lines += ["", *comparison_markdown(comparisons or [])]
     lines += ["## Figures", ""]

@@ -90,6 +90,18 @@ DAQP_HEADERS: tuple[str, ...] = ("api.h", "auxiliary.h", "bnb.h", "constants.h",
 DAQP_SOURCES: tuple[str, ...] = ("api.c", "auxiliary.c", "bnb.c", "daqp.c", "daqp_prox.c", "factorization.c",
                                  "utils.c")
 """The DAQP files bundled (``api.c`` is compiled through ``daqp_static.c``)."""
+UNUSED_PARAMETERS_OFF = """#if defined(__GNUC__)
+/* mrctrl: CasADi's generated functions (and DAQP's api.c) take arguments they do not all use, and CasADi emits
+   helpers and scratch pointers a Function may not need; silenced here, at their source, so that the export
+   builds with -Wall -Wextra -Werror */
+#if defined(__clang__)
+#pragma clang diagnostic ignored "-Wunknown-warning-option"
+#endif
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#pragma GCC diagnostic ignored "-Wunused-function"
+#pragma GCC diagnostic ignored "-Wunused-but-set-variable"
+#endif
+"""
 
 MANIFEST_NAME: str = "mrctrl_export.json"
 CHECK_TOLERANCE: float = 1e-9
@@ -486,7 +498,7 @@ def export_allocator_c(airframe: Airframe, out_dir: str | os.PathLike[str], *, p
         raise ExportError(f"QPAllocator's fast Function has an unexpected signature {f}: expected "
                           f"(wrench[6]) -> (out[{n + 15}]) = [u, achieved, certificate, violation, error, wrench]")
     qp_code, qp_header = _generate_casadi(f, f"{prefix}_qp")
-    qp_code = _patch_generated(qp_code)
+    qp_code = UNUSED_PARAMETERS_OFF + _patch_generated(qp_code)
     native = _native_code(alloc, prefix)  # redundant layouts: the C solver QPAllocator's fast path calls first
 
     levels = p.priorities
@@ -528,7 +540,8 @@ def export_allocator_c(airframe: Airframe, out_dir: str | os.PathLike[str], *, p
         f"{prefix}_qp.c": qp_code.encode(),
         f"{prefix}_qp.h": qp_header.encode(),
         **({f"{prefix}_native.c": native.encode()} if native else {}),
-        "daqp_static.c": T.DAQP_STATIC.substitute(values).encode(),
+        "daqp_static.c": T.DAQP_STATIC.substitute(values).replace(
+            "#include <stdlib.h>\n", UNUSED_PARAMETERS_OFF + "#include <stdlib.h>\n", 1).encode(),
         "daqp_static_config.h": T.DAQP_STATIC_CONFIG.substitute(values).encode(),
         "allocate_cli.c": T.CLI.substitute(values).encode(),
         "allocate_bench.c": T.BENCH.substitute(values).encode(),

@@ -350,11 +350,27 @@ static int parse(char *line, double w[6]) {
     return *p == '\\0';
 }
 
+/* one line of stdin, without its newline, into line: a NUL byte in it or more than size - 1 characters make it
+   invalid (the whole line is read all the same, so that the next line stays the next answer); 0 at the end */
+static int read_line(char *line, size_t size, int *invalid) {
+    size_t n = 0;
+    int c, any = 0;
+    *invalid = 0;
+    while ((c = getchar()) != EOF) {
+        any = 1;
+        if (c == '\\n') break;
+        if (c == '\\0' || n + 1 >= size) *invalid = 1;
+        else line[n++] = (char) c;
+    }
+    line[n] = '\\0';
+    return any;
+}
+
 int main(int argc, char **argv) {
     static char line[8192];
     ${prefix}_result r;
     double w[6];
-    int i, achieved = 0, bad = 0;
+    int i, achieved = 0, bad = 0, invalid;
     long lineno = 0;
     for (i = 1; i < argc; ++i) {
         if (strcmp(argv[i], "-a") == 0) {
@@ -364,12 +380,10 @@ int main(int argc, char **argv) {
             return 2;
         }
     }
-    while (fgets(line, sizeof line, stdin) != NULL) {
+    while (read_line(line, sizeof line, &invalid)) {
         char *p = line;
         ++lineno;
-        if (strchr(line, '\\n') == NULL && !feof(stdin)) {  /* too long: skip the rest, answer invalid */
-            int c;
-            while ((c = getchar()) != EOF && c != '\\n') {}
+        if (invalid) {  /* too long, or a NUL byte in it: answer invalid */
             line[0] = 'x'; line[1] = '\\0';
         }
         while (*p == ' ' || *p == '\\t' || *p == '\\r') ++p;

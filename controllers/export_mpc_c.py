@@ -95,6 +95,7 @@ from mrctrl.results import json_safe
 from . import export_mpc_c_templates as T
 from .export_c import (
     MANIFEST_NAME,
+    UNUSED_PARAMETERS_OFF,
     CBuild,
     ExportError,
     _c_array,
@@ -753,7 +754,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
     rti, structure = _rti_function(backend, None if sampled else reference, f"{prefix}_rti")
     observer = observer_function(af, obs["substeps"], f"{prefix}_observer", obs["rotor_aerodynamics"])
     code, gen_header = _generate([rti, observer], f"{prefix}_generated")
-    code = patch_static_workspace(backend.codegen_patch(code, persistent=False), prefix)
+    code = UNUSED_PARAMETERS_OFF + patch_static_workspace(backend.codegen_patch(code, persistent=False), prefix)
     unknown = [h for h in _INCLUDE.findall(code)
                if h.startswith(("hpipm", "blasfeo")) and f"include/{h}" not in hpipm_files]
     if unknown:

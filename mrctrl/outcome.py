@@ -8,6 +8,10 @@ outcome        severity  when
 ============== ========= =======================================================================================
 crashed        failed    a hard touchdown or tipping over on the ground (:mod:`mrctrl.ground`), or z below a
                          ground without contact
+lost           failed    the rotors left after the run's failures (propellers off, motors coasting) cannot hold
+                         the vehicle up at any attitude (no static equilibrium within their limits,
+                         :func:`mrctrl.capability.static_hover`): it falls, whatever the thresholds and the
+                         ground
 diverged       failed    a state became non-finite or left the divergence bounds
 controller_err failed    the controller raised or returned something that is not a finite command
 battery_empty  failed    the battery reached its cut-off voltage (:mod:`mrctrl.battery`)
@@ -32,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from .capability.hover import static_hover
 from .errors import InputError
 from .results import Severity, Status
 from .simulation import ExitStatus, SimulationResult
@@ -46,6 +51,7 @@ class Outcome(Status):
     DEGRADED = ("degraded", Severity.DEGRADED)
     TRACKING_LOST = ("tracking_lost", Severity.FAILED)
     CRASHED = ("crashed", Severity.FAILED)
+    LOST = ("lost", Severity.FAILED)
     DIVERGED = ("diverged", Severity.FAILED)
     CONTROLLER_ERROR = ("controller_error", Severity.FAILED)
     BATTERY_EMPTY = ("battery_empty", Severity.FAILED)
@@ -121,6 +127,9 @@ def run_outcome(sim: SimulationResult, position_error: np.ndarray | None = None,
     r = rules or OutcomeRules()
     if sim.status in _FROM_EXIT:
         return _FROM_EXIT[sim.status], sim.message
+    lost = _cannot_fly(sim)
+    if lost:
+        return Outcome.LOST, lost
     reasons = []
     if fallback_fraction > r.degraded_fraction:
         reasons.append(f"{100 * fallback_fraction:.3g} % of the control steps fell back")
@@ -149,6 +158,33 @@ def run_outcome(sim: SimulationResult, position_error: np.ndarray | None = None,
     if sim.status is ExitStatus.LANDED:
         return Outcome.LANDED, sim.message
     return Outcome.COMPLETED, sim.message
+
+
+_THRUSTLESS_MODES = ("off", "coast")  # a stuck or weakened motor still gives thrust: not counted
+
+
+def _cannot_fly(sim: SimulationResult) -> str:
+    """Why the vehicle of ``sim`` was lost by its rotor failures (empty: it was not): the rotors without thrust by
+    the end of the run leave no static equilibrium at any attitude (an intrinsic check: no threshold, no ground
+    needed)."""
+    t_end = float(sim.t[-1]) if len(sim.t) else 0.0
+    events = sorted((ev for ev in sim.failures if ev.mode in _THRUSTLESS_MODES and ev.time <= t_end),
+                    key=lambda ev: ev.time)
+    gone: list[int] = []
+    for ev in events:
+        idx = ev.motor - 1
+        if idx in gone or idx in sim.airframe.failed_rotors:
+            continue
+        gone.append(idx)
+        failed = sim.airframe.with_failed_rotors(gone)
+        if len(failed.failed_rotors) >= failed.n_rotors or not static_hover(failed).equilibrium:
+            z = np.asarray(sim.states)[:, 2] if len(sim.t) else np.zeros(1)
+            k = int(np.searchsorted(sim.t, ev.time))
+            fall = float(z[min(k, z.size - 1)] - z[-1])
+            motors = ", ".join(str(i + 1) for i in gone)
+            return (f"the vehicle was lost at t = {ev.time:.4g} s: with rotor(s) {motors} without thrust the others "
+                    f"cannot hold it up at any attitude (it fell {fall:.4g} m by the end)")
+    return ""
 
 
 def exit_code(outcome: Outcome) -> int:

@@ -126,8 +126,11 @@ def _is_run(path: Path) -> bool:
     return isinstance(data, dict) and data.get("kind") == "mrctrl-run"
 
 
-def check_output_folder(path: str | Path, overwrite: bool = False, option: str = "--out") -> Path:
-    """Raise InputError naming ``path`` unless a run can be written there (module docstring); returns it."""
+def check_output_folder(path: str | Path, overwrite: bool = False, option: str = "--out",
+                        replace_option: str | None = "--overwrite") -> Path:
+    """Raise InputError naming ``path`` unless a run can be written there (module docstring); returns it.
+    ``replace_option``: the command's option that replaces an earlier run, named in the advice (None: the
+    command has none, and the advice is another folder)."""
     if path is None or str(path).strip() == "":
         raise InputError(f"{option} must name a folder, got {path!r}")
     p = Path(path).expanduser()
@@ -144,8 +147,9 @@ def check_output_folder(path: str | Path, overwrite: bool = False, option: str =
     if p.is_dir() and any(p.iterdir()):
         if not overwrite:
             what = "an earlier mrctrl run" if _is_run(p) else "other files"
-            raise InputError(f"{option} {str(p)!r} is not empty (it holds {what}); choose another folder or pass "
-                             "--overwrite to replace an earlier run")
+            advice = "choose another folder" if replace_option is None else \
+                f"choose another folder or pass {replace_option} to replace an earlier run"
+            raise InputError(f"{option} {str(p)!r} is not empty (it holds {what}); {advice}")
         if not _is_run(p):
             raise InputError(f"{option} {str(p)!r} holds files that are not an mrctrl run (no {MANIFEST}); "
                              "--overwrite only replaces an earlier mrctrl run: choose another folder")

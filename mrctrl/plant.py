@@ -485,6 +485,24 @@ class RotorFailureEvent:
         return f"{self.motor}@{self.time:g}{mode}"
 
 
+def check_failure_events(events: Any, n_rotors: int, owner: str) -> tuple[RotorFailureEvent, ...]:
+    """``events`` as a tuple of :class:`RotorFailureEvent` for an airframe of ``n_rotors``; InputError (naming
+    ``owner``) for another object, a motor that does not exist or a motor that fails twice (a second failure of
+    the same motor would silently do nothing, or replace the first one's mode)."""
+    out = tuple(events)
+    first: dict[int, RotorFailureEvent] = {}
+    for ev in out:
+        if not isinstance(ev, RotorFailureEvent):
+            raise InputError(f"{owner} must hold RotorFailureEvent objects, got {ev!r}")
+        if ev.motor > n_rotors:
+            raise InputError(f"{owner}: motor {ev.motor} does not exist; the airframe has motors 1..{n_rotors}")
+        if ev.motor in first:
+            raise InputError(f"{owner}: motor {ev.motor} fails twice (at {first[ev.motor].time:g} s and "
+                             f"{ev.time:g} s); a motor fails once")
+        first[ev.motor] = ev
+    return out
+
+
 _FAIL = re.compile(r"^\s*(\d+)\s*@\s*([^@:]+?)\s*(?::\s*([a-z]+)\s*(?:=\s*([^=]+?))?\s*)?$", re.IGNORECASE)
 
 

@@ -99,6 +99,8 @@ CA_AIRFRAME_MULTIROTOR: int = 0
 
 MAV_PARAM_TYPE_INT32: int = 6
 MAV_PARAM_TYPE_REAL32: int = 9
+REAL32_MAX: float = 3.4028234663852886e38
+"""The largest finite IEEE single: a REAL32 parameter of larger magnitude is refused."""
 
 ROTOR_FIELDS: tuple[str, ...] = ("PX", "PY", "PZ", "AX", "AY", "AZ", "CT", "KM")
 """Per-rotor parameter suffixes, ``CA_ROTOR{i}_{field}``."""
@@ -398,7 +400,11 @@ def _parse_text(text: str, source: str) -> _Parsed:
         else:
             if mav_type not in (9, 10):
                 raise AirframeError(f"{where}: {name} must have MAV_PARAM_TYPE 9 (REAL32), got {mav_type}")
-            parsed.values[name] = _parse_number(value_text, where, name)
+            number = _parse_number(value_text, where, name)
+            if abs(number) > REAL32_MAX:  # the vehicle cannot hold it (and an axis of 1e308 overflowed its norm)
+                raise AirframeError(f"{where}: {name} = {value_text!r} is beyond PX4's REAL32 range "
+                                    f"(|x| <= {REAL32_MAX:.8g})")
+            parsed.values[name] = number
         parsed.lines[name] = lineno
     _check_geometry(parsed)
     return parsed

@@ -69,6 +69,7 @@ from .plant import (
     RotorFailureEvent,
     Sensors,
     TrueVehicle,
+    check_failure_events,
     get_plant,
     parameter_slices,
     parameter_vector,
@@ -884,12 +885,7 @@ def simulate(
     delay_model = parse_delay(delay)
     if controller is None and delay_model.kind != "none":
         raise InputError("delay applies to a controller's commands; an rpm schedule has none")
-    events = tuple(failures)
-    for ev in events:
-        if not isinstance(ev, RotorFailureEvent):
-            raise InputError(f"failures must be RotorFailureEvent objects, got {ev!r}")
-        if ev.motor > n:
-            raise InputError(f"failure of motor {ev.motor}: this airframe has motors 1..{n}")
+    events = check_failure_events(failures, n, "failures")
     ground_model = get_ground(ground)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed must be an integer >= 0, got {seed!r}")
@@ -905,11 +901,11 @@ def simulate(
         except Exception as exc:  # noqa: BLE001 - a broken controller object is bad input
             raise InputError(f"controller.period could not be read: {type(exc).__name__}: {exc}") from exc
         period = positive("controller.period [s]", period)
+        if period > duration + 1e-12:  # checked first: a huge period overflows the step count
+            raise InputError(f"controller.period {period!r} s is longer than the run ({duration:g} s)")
         per = int(round(period / dt))
         if per < 1 or abs(per * dt - period) > 1e-9:
             raise InputError(f"controller.period {period!r} s must be a positive multiple of dt {dt!r} s")
-        if period > duration + 1e-12:
-            raise InputError(f"controller.period {period!r} s is longer than the run ({duration:g} s)")
     t = np.arange(steps + 1) * dt
     x, speeds0 = _initial_state(x0, n, motors)
     wind_grid = np.zeros((steps + 1, 3)) if wind is None else np.asarray(wind.velocity(t), dtype=float)

@@ -202,6 +202,74 @@ def test_a_run_that_raises_is_recorded_and_retried_only_when_asked(tmp_path, mon
     assert json.loads(capsys.readouterr().out)["executed"] == 1
 
 
+def test_hostile_entries_in_the_folder_are_refused_without_a_traceback_or_a_hang(tmp_path, capsys):
+    """Issue 24 C2: a folder where a run file belongs (IsADirectoryError), ``runs`` as a file (FileExistsError), a
+    link to /dev/zero (read forever) and a FIFO (a hang) in ``runs/``: now a clear exit 2 naming the entry. An
+    oversized run file is read no further and the run redone."""
+    (tmp_path / "spec.toml").write_text(HOVER.replace("seeds = 4", "seeds = 1"))
+    out = tmp_path / "out"
+    args = ["campaign", "run", str(tmp_path / "spec.toml"), "--out", str(out), "--workers", "0", "--quiet"]
+    assert main(args) == 0
+    capsys.readouterr()
+    run_file = next((out / "runs").glob("run-*.json"))
+    good = run_file.read_bytes()
+
+    def hostile(make, kind):
+        run_file.unlink()
+        make()
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("mrctrl: error: ") and run_file.name in err and kind in err and "Traceback" not in err
+        if run_file.is_dir() and not run_file.is_symlink():
+            run_file.rmdir()
+        else:
+            run_file.unlink()
+        run_file.write_bytes(good)
+
+    hostile(run_file.mkdir, "a folder")
+    hostile(lambda: run_file.symlink_to("/dev/zero"), "a symbolic link")
+    hostile(lambda: os.mkfifo(run_file), "a named pipe")
+    run_file.write_bytes(b" " * (17 * 2**20))  # larger than any run file: corrupt, redone
+    assert main([*args, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["executed"] == 1 and run_file.stat().st_size < 2**20
+    shutil.rmtree(out / "runs")
+    (out / "runs").write_text("not a folder")
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "is not a folder (a file)" in err and "Traceback" not in err
+
+
+def test_a_second_run_on_the_same_folder_and_a_read_only_folder_are_refused(tmp_path, capsys, monkeypatch):
+    """Issue 24 C3 and C5: two `campaign run` on one --out removed each other's temporary files (one died with
+    FileNotFoundError); a read-only folder of a finished campaign gave an EROFS traceback. Now the second run is
+    refused naming the process that holds the folder's lock, and a folder that cannot be written is exit 2."""
+    import errno
+
+    from controllers.campaign import store
+
+    (tmp_path / "spec.toml").write_text(HOVER.replace("seeds = 4", "seeds = 1"))
+    out = tmp_path / "out"
+    args = ["campaign", "run", str(tmp_path / "spec.toml"), "--out", str(out), "--workers", "0", "--quiet"]
+    with store.folder_lock(out):
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert f"being written by another campaign run (process {os.getpid()})" in err and "Traceback" not in err
+    assert main(args) == 0  # the lock is released with its holder; a folder holding only the lock file is taken
+    assert main(args) == 0  # and a finished campaign is re-checked
+    capsys.readouterr()
+    real_open = store.os.open
+
+    def read_only(path, *a, **k):
+        if str(path).endswith(store.LOCK_FILE):
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
+        return real_open(path, *a, **k)
+
+    monkeypatch.setattr(store.os, "open", read_only)
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "cannot be written" in err and "campaign report" in err and "Traceback" not in err
+
+
 def test_lost_flights_make_a_complete_campaign_exit_3(tmp_path, capsys):
     (tmp_path / "spec.toml").write_text(HOVER.replace("seeds = 4", "seeds = 2\nlost_threshold = 1e-9\n"
                                                       "gusts = [\"steady:2,0,0\"]"))

@@ -126,6 +126,20 @@ def _write(tmp_path, text):
     ("seeds = 1\n[[exclude]]\nplant = \"realstic\"\n", r"exclude\[0\]\.plant: 'realstic' is not among"),
     ("seeds = 1\n[[exclude]]\nseed = 0\n", r"exclude: excludes every run"),
     ("seeds = [1\n", r"invalid TOML"),
+    # issue 24 S1: values that passed the spec's checks and then every run rejected (exit 4, error rows)
+    ("seeds = 1\nduration = 1e308\n", r"duration: a run of this campaign would be refused: .*plant steps"),
+    ("seeds = 1\nduration = 1e30\n", r"duration: a run of this campaign would be refused: .*plant steps"),
+    ("seeds = 1\nduration = 5e-324\n", r"duration: a run .*shorter than half a plant step"),
+    ("seeds = 1\nduration = 2\ndelays = [1e308]\n", r"delays: a run .*not shorter than the run"),
+    # issue 24 S2: an exclusion's seed compared with == (True and 1.0 excluded seed 1), empty or repeated lists
+    ("seeds = 3\n[[exclude]]\nseed = true\n", r"exclude\[0\]\.seed: a seed is an integer >= 0, got True"),
+    ("seeds = 3\n[[exclude]]\nseed = 1.0\n", r"exclude\[0\]\.seed: a seed is an integer >= 0, got 1\.0"),
+    ("seeds = 3\n[[exclude]]\nseed = []\n", r"exclude\[0\]\.seed: is an empty list"),
+    ("seeds = 3\n[[exclude]]\nseed = [0, 0]\n", r"exclude\[0\]\.seed: 0 is listed twice"),
+    # issue 24 S3: a MemoryError traceback (2**63 - 1 seeds) or minutes of silent expansion
+    ("seeds = 9223372036854775807\n", r"seeds: 9223372036854775807 seeds is more than the 100000 runs"),
+    ("seeds = 100000000\n", r"seeds: 100000000 seeds is more than the 100000 runs"),
+    ("seeds = 60000\ncontrollers = [\"lqr\", \"se3\"]\n", r"the axes make 120000 runs \(2 controller x 60000 seed"),
 ])
 def test_spec_errors_name_the_entry(tmp_path, text, match):
     path = _write(tmp_path, text)
@@ -176,8 +190,9 @@ def test_a_folder_of_other_files_is_refused(tmp_path):
     path = _write(tmp_path, HOVER)
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "notes.txt").write_text("mine")
-    with pytest.raises(InputError, match="not empty"):
+    with pytest.raises(InputError, match="not empty") as err:
         run_campaign(path, tmp_path / "out", workers=0, progress=False)
+    assert "--overwrite" not in str(err.value)  # issue 24 C4: an option campaign run does not have
 
 
 def test_from_dict_and_defaults(tmp_path):

@@ -149,3 +149,35 @@ def test_mistyped_presets_keys_and_plants_get_a_did_you_mean(capsys, tmp_path):
     with pytest.raises(InputError, match=r"unknown key\(s\) \['controlers'\] \(did you mean 'controllers'\?\)"):
         load_spec(tmp_path / "s.toml")
     assert did_you_mean("zzz", ["mpc", "lqr"]) == ""  # nothing close: no hint
+
+
+def test_a_refused_file_operation_is_one_line_and_exit_5(tmp_path, capsys, monkeypatch):
+    """Issue 24 X2 and C6: an --out the system cannot create (under /proc) and a full disk gave tracebacks (exit
+    1). Now one line naming the file and the reason, exit 5 (README's exit codes)."""
+    params = tmp_path / "hexa.params"
+    assert main(["export", "px4", "--out", str(params), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["import", "px4", str(params), "--out", "/proc/mrctrl-nope/x.toml", "--quiet"]) == 5
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "refused a file operation" in err[0] and "/proc/mrctrl-nope" in err[0]
+    import errno
+    import os
+
+    import mrctrl.output as output
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp_path / "sim" / "trajectory.csv"))
+
+    monkeypatch.setattr(output.os, "replace", full)
+    assert main(["simulate", "--scenario", "paper-table2", "--quiet", "--out", str(tmp_path / "sim")]) == 5
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and os.strerror(errno.ENOSPC) in err[0] and "Traceback" not in err[0]
+
+
+def test_design_checks_its_options_before_creating_out(tmp_path, capsys):
+    """Issue 24 X3: every rejected `mrctrl design` call left an empty --out folder."""
+    for bad in (["--max-tilt", "-5"], ["--workers", "-1"], ["--fly-seeds", "0"]):
+        out = tmp_path / f"design{bad[0]}"
+        assert main(["design", "--rotors", "6", *bad, "--quiet", "--out", str(out)]) == 2
+        assert not out.exists()
+        capsys.readouterr()

@@ -81,10 +81,12 @@ def built(tmp_path_factory, daqp_source) -> dict[str, CExport]:
     # every check fails at kkt_tolerance 1e-300: Python recovers by BVLS (FALLBACK), C returns the safe command
     exports["strict"] = export_allocator_c(HEXA, root / "strict", kkt_tolerance=1e-300, daqp_source=daqp_source,
                                            prefix="strict_alloc")
-    # the strict one at -O0 (quicker to build; its exact rows then also check another optimisation level)
+    # the strict one at -O0 (quicker to build; its exact rows then also check another optimisation level) and with
+    # every warning an error (issue 24 E1: the generated code gave 25-51 -Wunused-* warnings)
     with ThreadPoolExecutor(2) as pool:
         list(pool.map(lambda e: e.build(jobs=1, bench=e.prefix == "strict_alloc",
-                                        cflags="-O0" if e.prefix == "strict_alloc" else None), exports.values()))
+                                        cflags="-O0 -Wall -Wextra -Werror" if e.prefix == "strict_alloc" else None),
+                          exports.values()))
     return exports
 
 
@@ -143,6 +145,11 @@ def test_invalid_and_malformed_lines(built):
     np.testing.assert_array_equal(safe, np.broadcast_to(export.safe_command, safe.shape))
     clean = subprocess.run([str(export.cli)], input="0 0 25 0 0 0\n", capture_output=True, text=True, timeout=30)
     assert clean.returncode == 0
+    # issue 24 E1: a NUL byte made the CLI skip the next line, so that the answers no longer lined up
+    nul = subprocess.run([str(export.cli)], input=b"0 0 25\x00 0 0 0\n0 0 25 0 0 0\n0 0 24 0 0 0\n",
+                         capture_output=True, timeout=30)
+    answers = [line.split()[-1] for line in nul.stdout.decode().splitlines()]
+    assert answers == ["invalid_input", "optimal", "optimal"] and nul.returncode == 1
 
 
 def test_library_has_no_heap_allocation(built):

@@ -85,9 +85,11 @@ def built(tmp_path_factory) -> dict[str, MPCExport]:
     for name, (af, sampled, reference, settings) in CASES.items():
         mpc = NMPC(af, reference=reference, control_period=PERIOD, observer=True, recovery=(), **settings)
         exports[name] = export_mpc_c(mpc, root / name, prefix=f"mpc_{name}", sampled_reference=sampled)
-    with ThreadPoolExecutor(2) as pool:  # the flat one optimised, the others quick
-        list(pool.map(lambda kv: kv[1].build(jobs=1, bench=kv[0] == "radial20",
-                                             cflags="-O1" if kv[0] == "flat" else "-O0"), exports.items()))
+    # the flat one optimised, the others quick; all with every warning an error (issue 24 E1: the generated code
+    # gave 25-51 -Wunused-* warnings)
+    with ThreadPoolExecutor(2) as pool:
+        list(pool.map(lambda kv: kv[1].build(jobs=1, bench=kv[0] == "radial20", cflags=(
+            "-O1" if kv[0] == "flat" else "-O0") + " -Wall -Wextra -Werror"), exports.items()))
     return exports
 
 
@@ -447,6 +449,10 @@ def test_cli_program_and_bench_program(built):
                                             ["success", "none"]]
     assert proc.returncode == 1 and "line 6 is not 14 numbers" in proc.stderr
     assert all(len(line) == export.n_rotors + 2 for line in lines)
+    # issue 24 E1: a NUL byte made the program skip the next line (the answers no longer lined up)
+    nul = subprocess.run([str(export.cli)], input=f"0 {x[:5]}\0{x[5:]}\n0.02 {x}\n".encode(), capture_output=True,
+                         timeout=60)
+    assert [line.split()[-2] for line in nul.stdout.decode().splitlines()] == ["invalid_state", "success"]
     with (export.out_dir / "check" / "inputs.txt").open() as fh:
         report = json.loads(subprocess.run([str(export.bench_program), "2"], stdin=fh, capture_output=True,
                                            text=True, timeout=120, check=True).stdout)

@@ -111,6 +111,34 @@ def test_a_two_motor_failure_mid_flight_is_reported_as_it_ended(tmp_path, capsys
                                            {"motor": 2, "time": 4.0, "detection_delay": 0.0, "mode": "off"}]
 
 
+def test_a_vehicle_its_failures_leave_without_hover_is_lost_whatever_the_thresholds(tmp_path, capsys):
+    """Issue 24 P2/P3: every rotor failed used to end "completed" after a free fall of hundreds of metres
+    (``simulate`` has no ground and no lost threshold; ``track`` with a huge threshold and no ground). The outcome
+    is now ``lost`` (exit 4) from the analysis of the rotors left: no static equilibrium at any attitude. One
+    loss on the flat hexarotor leaves an equilibrium (marginal) and is not lost; a stuck motor still gives
+    thrust and is not counted."""
+    every = [a for m in range(1, 7) for a in ("--fail-rotor", f"{m}@0.5")]
+    code = main(["simulate", "--scenario", "paper-table2", *every, "--quiet", "--out", str(tmp_path / "sim")])
+    summary = json.loads((tmp_path / "sim" / "summary.json").read_text())
+    assert code == 4 and summary["outcome"] == "lost" and "t = 0.5 s" in summary["outcome_reason"]
+    assert "run lost" in capsys.readouterr().err
+    code = main(["track", "--trajectory", "hover", "--controller", "se3", "--duration", "3",
+                 *[a.replace("@0.5", "@1") for a in every], "--lost-threshold", "1e308", "--ground", "none",
+                 "--quiet", "--out", str(tmp_path / "track")])
+    metrics = json.loads((tmp_path / "track" / "metrics.json").read_text())
+    assert code == 4 and metrics["outcome"] == "lost" and metrics["metrics"]["max_position_error"] > 10
+    two = simulate(FLAT, 1.0, controller=_Hover(), failures=[RotorFailureEvent(1, 0.3), RotorFailureEvent(4, 0.3)])
+    outcome, reason = run_outcome(two)
+    assert outcome is Outcome.LOST and "rotor(s) 1, 4" in reason
+    one = simulate(FLAT, 1.0, controller=_Hover(), failures=[RotorFailureEvent(1, 0.3)])
+    assert run_outcome(one)[0] is not Outcome.LOST
+    late = simulate(FLAT, 1.0, controller=_Hover(), failures=[RotorFailureEvent(m, 5.0) for m in range(1, 7)])
+    assert run_outcome(late)[0] is Outcome.COMPLETED  # after the end of the run
+    stuck = simulate(FLAT, 1.0, controller=_Hover(),
+                     failures=[RotorFailureEvent(m, 0.3, mode="stuck") for m in range(1, 7)])
+    assert run_outcome(stuck)[0] is Outcome.COMPLETED
+
+
 def test_the_controller_is_told_of_a_failure_after_its_detection_delay():
     s = TrackingScenario(trajectory="hover", controller="lqr", duration=1.0,
                          failures=(RotorFailureEvent(3, 0.4, detection_delay=0.2),))
@@ -200,10 +228,21 @@ def test_track_refuses_absurd_durations_and_sensor_noise(tmp_path, capsys):
     for args, match in ((["--duration", "1e12"], "plant steps"), (["--sensor-noise", "nan"], "must be finite"),
                         (["--sensor-noise", "-1"], "must be >= 0"), (["--sensor-noise", "inf"], "must be finite"),
                         (["--fail-rotor", "9@1"], "motor 9 does not exist"), (["--delay", "later"], "--delay"),
-                        (["--plant", "moon"], "unknown plant 'moon'")):
-        assert main(["track", "--trajectory", "hover", "--quiet", "--out", str(tmp_path / "x"), *args]) == 2
+                        (["--plant", "moon"], "unknown plant 'moon'"),
+                        # issue 24 P1: these were OverflowError tracebacks (exit 1), and a motor failing twice was
+                        # silently accepted
+                        (["--duration", "1e308"], "plant steps"), (["--period", "1e308"], "control_period"),
+                        (["--controller", "lqr", "--period", "1e308"], "longer than the run"),
+                        (["--duration", "5e-324"], "shorter than half a plant step"),
+                        (["--fail-rotor", "1@1", "--fail-rotor", "1@2"], "motor 1 fails twice")):
+        assert main(["track", "--trajectory", "hover", "--quiet", "--out", str(tmp_path / "x"), *args]) == 2, args
         assert match in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+    assert main(["simulate", "--scenario", "paper-table2", "--fail-rotor", "2@0.5", "--fail-rotor", "2@1", "--quiet",
+                 "--out", str(tmp_path / "y")]) == 2
+    assert "motor 2 fails twice" in capsys.readouterr().err
+    with pytest.raises(InputError, match="fails twice"):
+        simulate(FLAT, 1.0, controller=_Hover(), failures=[RotorFailureEvent(3, 0.2), RotorFailureEvent(3, 0.4)])
 
 
 # ---------------------------------------------------------------------------------------------- actuator activity

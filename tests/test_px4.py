@@ -344,6 +344,9 @@ BAD_FILES = [
     (*_set("CA_ROTOR3_PX", "nan"), r"CA_ROTOR3_PX = 'nan' is not finite"),
     (*_set("CA_ROTOR3_PY", "-inf"), r"CA_ROTOR3_PY = '-inf' is not finite"),
     (*_set("CA_ROTOR3_PZ", "1e999"), r"CA_ROTOR3_PZ = '1e999' is not finite"),
+    # issue 24 X1: 1e308 overflowed the axis' norm (axis [0, 0, 0] imported, a file that cannot be loaded)
+    (*_set("CA_ROTOR0_AX", "1e308"), r"CA_ROTOR0_AX = '1e308' is beyond PX4's REAL32 range"),
+    (*_set("CA_ROTOR2_CT", "-3.5e38"), r"CA_ROTOR2_CT = '-3.5e38' is beyond PX4's REAL32 range"),
     (*_set("CA_ROTOR_COUNT", "7"), r"CA_ROTOR_COUNT = 7 .* but CA_ROTOR6_PX, .*CA_ROTOR6_KM are missing"),
     (*_set("CA_ROTOR_COUNT", "3"), r"CA_ROTOR_COUNT = 3 is out of range; mrctrl needs at least 4"),
     (*_set("CA_ROTOR_COUNT", "13"), r"CA_ROTOR_COUNT = 13 is out of range; .* at most 12"),

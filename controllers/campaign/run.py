@@ -393,6 +393,12 @@ def run_campaign(spec: CampaignSpec | str | Path, out: str | Path, *, client: An
     n_workers = _workers(workers)
     if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
         raise InputError(f"--scheduler must be a scheduler address such as tcp://HOST:8786, got {scheduler!r}")
+    with store.folder_lock(out):
+        return _run_locked(spec, out, client, n_workers, scheduler, retry_failed, force, progress, t0)
+
+
+def _run_locked(spec: CampaignSpec, out: str | Path, client: Any, n_workers: int, scheduler: str | None,
+                retry_failed: bool, force: bool, progress: bool, t0: float) -> CampaignResult:
     folder = store.open_folder(out, spec, force)
     runs = spec.runs()
     rows: dict[str, dict[str, Any]] = {}

@@ -3,7 +3,8 @@
 command that reproduces it).
 
 A campaign is the product of its axes (airframes x plants x delays x failures x controllers x trajectories x
-gusts x seeds), minus the combinations an ``[[exclude]]`` table names. Keys (unknown keys are errors naming the entry)::
+gusts x seeds), minus the combinations an ``[[exclude]]`` table names; at most :data:`MAX_RUNS`
+(100,000) before the exclusions. Keys (unknown keys are errors naming the entry)::
 
     name = "gusts"                 # optional label (default: the spec file's name)
     duration = 4.0                 # s, simulated time of every run (default: each trajectory's own)
@@ -79,6 +80,10 @@ SPEC_KEYS: tuple[str, ...] = ("name", "duration", "seeds", "trajectories", "gust
 AIRFRAME_KEYS: tuple[str, ...] = ("preset", "file", "tilt", "scheme", "configuration", "label")
 """The keys of an ``[[airframes]]`` entry."""
 AXES: tuple[str, ...] = ("airframe", "plant", "delay", "failure", "controller", "trajectory", "gust", "seed")
+MAX_RUNS: int = 100_000
+"""The most runs one campaign may hold (the product of its axes before exclusions): a campaign of this size takes
+days on a workstation; a larger spec is refused when it loads, before anything is expanded (a seed count of
+2**63 - 1 used to end in a MemoryError). Split a larger study into several campaigns."""
 """The axes of the product, outermost first (also the table's axis columns and the ``[[exclude]]`` keys)."""
 CONTROLLER_NAMES: tuple[str, ...] = ("mpc", *(f"mpc:{s}" for s in SOLVER_NAMES), "lqr", "se3", "lqr+indi",
                                      "se3+indi")
@@ -358,7 +363,11 @@ def _seeds(source: str, value: Any) -> tuple[int, ...]:
     if isinstance(value, int):
         if value < 1:
             raise _error(source, "seeds", f"a count must be >= 1, got {value!r}")
+        if value > MAX_RUNS:
+            raise _error(source, "seeds", f"{value} seeds is more than the {MAX_RUNS} runs a campaign may hold")
         return tuple(range(value))
+    if isinstance(value, list) and len(value) > MAX_RUNS:
+        raise _error(source, "seeds", f"{len(value)} seeds is more than the {MAX_RUNS} runs a campaign may hold")
     if not isinstance(value, list) or not value:
         raise _error(source, "seeds", f"must be a count or a non-empty list of integers >= 0, got {value!r}")
     for i, s in enumerate(value):
@@ -497,12 +506,16 @@ def _exclude(source: str, value: Any, axis_values: dict[str, tuple[Any, ...]],
             if axis not in table:
                 continue
             raw = table[axis] if isinstance(table[axis], list) else [table[axis]]
+            if not raw:
+                raise _error(source, f"{entry}.{axis}", "is an empty list: give a value or a list of values")
             vals = []
             for v in raw:
                 nv = normalise[axis](f"{entry}.{axis}", v)
                 if nv not in axis_values[axis]:
                     raise _error(source, f"{entry}.{axis}", f"{v!r} is not among the campaign's {axis} values "
                                                             f"{list(axis_values[axis])}")
+                if nv in vals:
+                    raise _error(source, f"{entry}.{axis}", f"{v!r} is listed twice")
                 vals.append(nv)
             items.append((axis, tuple(vals)))
         out.append(tuple(items))
@@ -572,17 +585,33 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
     def same(entry: str, v: Any) -> Any:
         return v
 
-    normalise = {"airframe": same, "plant": same, "seed": same, "gust": lambda e, v: _string(source, e, v),
+    def seed(entry: str, v: Any) -> Any:  # True == 1 and 1.0 == 1 in Python: an exclusion names a seed exactly
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise _error(source, entry, f"a seed is an integer >= 0, got {v!r}")
+        return v
+
+    normalise = {"airframe": same, "plant": same, "seed": seed, "gust": lambda e, v: _string(source, e, v),
                  "delay": lambda e, v: _delay(source, e, v), "failure": lambda e, v: _failure(source, e, v),
                  "controller": lambda e, v: _controller(source, e, v),
                  "trajectory": lambda e, v: _trajectory(source, e, v, base)}
+    total = math.prod(len(v) for v in axis_values.values())
+    if total > MAX_RUNS:
+        sizes = " x ".join(f"{len(v)} {axis}" for axis, v in axis_values.items() if len(v) > 1)
+        raise _error(source, "seeds", f"the axes make {total} runs ({sizes}), more than the {MAX_RUNS} a campaign may "
+                                      "hold: split the study into several campaigns")
     exclude = _exclude(source, data.get("exclude", []), axis_values, normalise)
     spec = CampaignSpec(name=name, seeds=seeds, airframes=afs, plants=plants, delays=delays, failures=failures,
                         detection=detection, detection_delay=float(detection_delay), controllers=controllers,
                         trajectories=trajectories, gusts=gusts, duration=duration, observer=observer,
                         latency_compensation=compensate,
                         lost_threshold=float(lost), exclude=exclude, base_dir=base)
-    if not spec.runs():
+    try:  # every run's scenario is built (validated) now, not when the run starts
+        runs = spec.runs()
+    except InputError as exc:
+        entry = next((key for field, key in (("duration", "duration"), ("delay", "delays"), ("failures", "failures"))
+                      if f"TrackingScenario.{field}" in str(exc)), "runs")
+        raise _error(source, entry, f"a run of this campaign would be refused: {exc}") from exc
+    if not runs:
         raise _error(source, "exclude", "excludes every run of the campaign")
     return spec
 

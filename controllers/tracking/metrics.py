@@ -19,8 +19,8 @@
     deadline_misses: control steps whose solve time exceeded the control period (with the ``measured`` delay:
         the solves the simulator found late, whose command was dropped); deadline_miss_fraction;
     fallbacks: control steps that applied a fallback command; fallback_fraction; control_steps;
-    outcome, outcome_reason: how the run ended (:mod:`mrctrl.outcome`: completed, degraded, tracking_lost,
-    crashed, diverged, controller_error), with the thresholds of the scenario;
+    outcome, outcome_reason: how the run ended (:mod:`mrctrl.outcome`: completed, landed, degraded,
+    tracking_lost, crashed, lost, diverged, controller_error, battery_empty), with the thresholds of the scenario;
     detection_time [s]: with a failure detector (``failure_detection = "detect"``), the time from the first
         rotor failure to its declaration (None: no detector, no failure, or never declared);
     false_detections: the detector's declarations of a rotor that had not failed, or before it failed

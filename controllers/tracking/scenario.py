@@ -23,8 +23,9 @@ from mrctrl.capability import check_authority_threshold
 from mrctrl.errors import InputError, MrctrlError, did_you_mean
 from mrctrl.ground import Ground
 from mrctrl.outcome import SATURATION_LIMIT, OutcomeRules
-from mrctrl.plant import PlantModel, RotorFailureEvent, SensorModel, get_plant, parse_delay
+from mrctrl.plant import PlantModel, RotorFailureEvent, SensorModel, check_failure_events, get_plant, parse_delay
 from mrctrl.references import REFERENCES, get_reference
+from mrctrl.simulation import MAX_SAMPLES
 from mrctrl.tabulated import load_reference_csv
 from mrctrl.validation import finite, positive
 from mrctrl.wind import parse_wind_spec
@@ -183,14 +184,7 @@ class TrackingScenario:
         if self.sensor_noise is not None:
             set_(self, "sensor_noise", positive("TrackingScenario.sensor_noise", self.sensor_noise, allow_zero=True))
         set_(self, "delay", parse_delay(self.delay))
-        failures = tuple(self.failures)
-        for ev in failures:
-            if not isinstance(ev, RotorFailureEvent):
-                raise InputError(f"TrackingScenario.failures must hold RotorFailureEvent objects, got {ev!r}")
-            if ev.motor > self.airframe.n_rotors:
-                raise InputError(f"TrackingScenario.failures: motor {ev.motor} does not exist; the airframe has "
-                                 f"motors 1..{self.airframe.n_rotors}")
-        set_(self, "failures", failures)
+        set_(self, "failures", check_failure_events(self.failures, self.airframe.n_rotors, "TrackingScenario.failures"))
         if isinstance(self.ground, str):
             if self.ground != "default":
                 raise InputError(f"TrackingScenario.ground must be a height [m], None or 'default', got "
@@ -198,14 +192,23 @@ class TrackingScenario:
         elif self.ground is not None and not isinstance(self.ground, Ground):
             set_(self, "ground", finite("TrackingScenario.ground [m]", self.ground))
         self.rules  # noqa: B018 - validates the outcome rules now
+        for name in ("plant_dt", "mpc_period", "lqr_period", "dt"):
+            set_(self, name, positive(f"TrackingScenario.{name} [s]", getattr(self, name)))
         if self.duration is not None:
-            positive("TrackingScenario.duration [s]", self.duration)
+            set_(self, "duration", positive("TrackingScenario.duration [s]", self.duration))
+            steps = self.duration / self.plant_dt
+            if steps > MAX_SAMPLES:  # (and before simulated_duration rounds an infinite step count)
+                raise InputError(f"TrackingScenario.duration {self.duration:g} s at plant_dt {self.plant_dt:g} s is "
+                                 f"{steps:.3g} plant steps; a run stores at most {MAX_SAMPLES:.0e} samples: shorten it")
         self._check_times_within_the_run()
 
     def _check_times_within_the_run(self) -> None:
         """A fixed delay or a rotor failure at or past the end of the run would be accepted and do nothing: refuse
         them, with a hint about the unit (issue 21, item 4)."""
         duration = self.simulated_duration()
+        if not duration > 0:
+            raise InputError(f"TrackingScenario.duration {self.duration!r} s is shorter than half a plant step "
+                             f"({self.plant_dt:g} s)")
         if self.delay.kind == "fixed" and self.delay.seconds >= duration:
             raise InputError(f"TrackingScenario.delay: {self.delay.seconds:g} s is not shorter than the run "
                              f"({duration:g} s), so no command would ever reach the motors; the delay is in seconds "

@@ -78,6 +78,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
+    except OSError as exc:  # a full disk, a read-only or vanished folder: one line, not a traceback
+        print(f"mrctrl: error: {os_error_line(exc)}", file=sys.stderr)
+        return EXIT_OS_ERROR
+
+
+EXIT_OS_ERROR = 5
+"""Exit code when the system refused a file operation (README's exit codes); what was written before stays valid
+(every output is written atomically)."""
+
+
+def os_error_line(exc: OSError) -> str:
+    """The refused file operation in words: the reason and the file(s)."""
+    names = [str(n) for n in (exc.filename, exc.filename2) if n]
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    where = f" ({' -> '.join(repr(n) for n in names)})" if names else ""
+    return f"the system refused a file operation{where}: {reason}"
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -199,17 +199,17 @@ def run(args: argparse.Namespace) -> int:
     from analysis.design import design_study
     from analysis.design.files import prepare_output_dir, write_study
 
-    out = prepare_output_dir(args.out)  # before the long work
-    inputs = build_study_inputs(args)
+    inputs = build_study_inputs(args)  # every option checked before --out is created (a refused call leaves nothing)
     if isinstance(args.workers, bool) or args.workers < 0:
         raise InputError(f"--workers must be an integer >= 0 (0: in this process), got {args.workers!r}")
+    if isinstance(args.fly_seeds, bool) or args.fly_seeds < 1:
+        raise InputError(f"--fly-seeds must be an integer >= 1, got {args.fly_seeds!r}")
+    out = prepare_output_dir(args.out)  # before the long work
     cluster: Any = contextlib.nullcontext(None)
     if args.scheduler is not None or args.workers > 0:
         from controllers.campaign import local_client, remote_client
 
         cluster = remote_client(args.scheduler) if args.scheduler is not None else local_client(args.workers)
-    if isinstance(args.fly_seeds, bool) or args.fly_seeds < 1:
-        raise InputError(f"--fly-seeds must be an integer >= 1, got {args.fly_seeds!r}")
     with cluster as client:
         study = design_study(**inputs, progress=not args.quiet and sys.stderr.isatty(), client=client)
         if args.fly != "none" and study.chosen is not None:
