@@ -322,6 +322,26 @@ void free_daqp_ldp(DAQPWorkspace *work) {
 }
 """)
 
+READ_LINE_C = """\
+/* one line of stdin, without its newline, into line: a NUL byte in it or more than size - 1 characters make it
+   invalid (the whole line is read all the same, so that the next line stays the next answer); 0 at the end */
+static int read_line(char *line, size_t size, int *invalid) {
+    size_t n = 0;
+    int c, any = 0;
+    *invalid = 0;
+    while ((c = getchar()) != EOF) {
+        any = 1;
+        if (c == '\\n') break;
+        if (c == '\\0' || n + 1 >= size) *invalid = 1;
+        else line[n++] = (char) c;
+    }
+    line[n] = '\\0';
+    return any;
+}
+
+"""
+"""C: ``read_line``, the CLIs' line reader (shared by the allocator's and the NMPC's ``*_cli`` programs)."""
+
 CLI = Template("""\
 $banner
 /* allocate_cli: one wrench per line on stdin (6 numbers: Fx Fy Fz [N] tau_x tau_y tau_z [N m], body frame
@@ -350,23 +370,7 @@ static int parse(char *line, double w[6]) {
     return *p == '\\0';
 }
 
-/* one line of stdin, without its newline, into line: a NUL byte in it or more than size - 1 characters make it
-   invalid (the whole line is read all the same, so that the next line stays the next answer); 0 at the end */
-static int read_line(char *line, size_t size, int *invalid) {
-    size_t n = 0;
-    int c, any = 0;
-    *invalid = 0;
-    while ((c = getchar()) != EOF) {
-        any = 1;
-        if (c == '\\n') break;
-        if (c == '\\0' || n + 1 >= size) *invalid = 1;
-        else line[n++] = (char) c;
-    }
-    line[n] = '\\0';
-    return any;
-}
-
-int main(int argc, char **argv) {
+""" + READ_LINE_C + """int main(int argc, char **argv) {
     static char line[8192];
     ${prefix}_result r;
     double w[6];

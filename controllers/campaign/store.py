@@ -92,6 +92,7 @@ def folder_lock(out: str | Path) -> Iterator[Path]:
     written (read-only: ``campaign report`` reads a finished campaign there) or that another run holds."""
     p = Path(out).expanduser()
     if not (p / SPEC_FILE).is_file() and not _only_the_lock(p):
+        # a file, under a file, unwritable, or someone else's files (campaign run has no --overwrite: it resumes)
         check_output_folder(p, option="--out", replace_option=None)
     try:
         p.mkdir(parents=True, exist_ok=True)
@@ -129,15 +130,12 @@ def _only_the_lock(p: Path) -> bool:
 def open_folder(out: str | Path, spec: CampaignSpec, force: bool = False) -> Path:
     """Check ``out`` for ``spec`` and record the spec in it (``campaign.json``); returns the folder.
 
-    An empty or new folder is taken; a folder with files but no ``campaign.json`` is refused; a campaign of
-    another spec is refused naming the differences, unless ``force``: then the new spec is adopted, the runs
-    both specs share are kept and the other runs' files deleted. Left-over temporary files are removed."""
+    Called inside :func:`folder_lock`, which checks the folder and creates it: an empty or new folder is taken, a
+    folder with files but no ``campaign.json`` refused. A campaign of another spec is refused naming the
+    differences, unless ``force``: then the new spec is adopted, the runs both specs share are kept and the other
+    runs' files deleted. Left-over temporary files are removed."""
     p = Path(out).expanduser()
-    if not (p / SPEC_FILE).is_file():
-        if not _only_the_lock(p):
-            # a file, under a file, unwritable, or someone else's files (campaign run has no --overwrite: it resumes)
-            check_output_folder(p, option="--out", replace_option=None)
-    else:
+    if (p / SPEC_FILE).is_file():  # (a folder without it was checked by folder_lock, which holds this call)
         old = read_document(p / SPEC_FILE, SPEC_KIND, SPEC_SCHEMA).get("spec", {})
         diffs = spec_differences(old, spec.to_dict())
         if diffs and not force:
