@@ -186,6 +186,25 @@ def test_a_changed_spec_is_refused_naming_the_difference_unless_forced(tmp_path,
     assert sorted(p.stem for p in (out / "runs").glob("run-*.json")) == sorted(r.key for r in load_spec(path).runs())
 
 
+def test_the_spec_is_expanded_once_per_campaign_run(tmp_path, monkeypatch):
+    """Issue 24 S3: the spec was expanded three times before the first run (0.3 ms per run each time); the runs
+    are now kept by the spec object after the one expansion that validates them, and a long one reports
+    progress."""
+    calls = []
+    expand = CampaignSpec._expand
+
+    def counted(self, progress):
+        calls.append(progress)
+        return expand(self, progress)
+
+    monkeypatch.setattr(CampaignSpec, "_expand", counted)
+    path = _write(tmp_path, HOVER)
+    assert main(["campaign", "run", str(path), "--out", str(tmp_path / "out"), "--workers", "0", "--quiet"]) == 0
+    assert calls == [False]  # --quiet
+    spec = load_spec(path, progress=True)
+    assert calls == [False, True] and spec.runs() == spec.runs() and len(calls) == 2
+
+
 def test_a_folder_of_other_files_is_refused(tmp_path):
     path = _write(tmp_path, HOVER)
     (tmp_path / "out").mkdir()

@@ -59,6 +59,7 @@ from mrctrl.airframe import Airframe
 from mrctrl.airframe_io import airframe_to_dict, resolve_airframe
 from mrctrl.errors import InputError, MrctrlError, did_you_mean
 from mrctrl.plant import PLANTS, PlantModel, get_plant, parse_delay, parse_fail_rotor
+from mrctrl.progress import progress as progress_report
 from mrctrl.references import ALIASES
 from mrctrl.results import json_safe
 from mrctrl.tabulated import load_reference_csv
@@ -234,17 +235,29 @@ class CampaignSpec:
     def _excluded(self, axes: dict[str, Any]) -> bool:
         return any(all(axes[k] in values for k, values in entry) for entry in self.exclude)
 
-    def runs(self) -> list[CampaignRun]:
-        """Every run of the campaign in product order (:data:`AXES`, outermost first)."""
+    def runs(self, progress: bool = False) -> list[CampaignRun]:
+        """Every run of the campaign in product order (:data:`AXES`, outermost first). Expanded once per spec
+        object (about 0.3 ms per run: each run's scenario is built and validated), then kept; ``progress``: a
+        report on stderr when that takes longer than 2 s (:func:`mrctrl.progress.progress`)."""
+        kept = self.__dict__.get("_runs")
+        if kept is None:
+            kept = tuple(self._expand(progress))
+            object.__setattr__(self, "_runs", kept)  # not a field: equality and to_dict are unchanged
+        return list(kept)
+
+    def _expand(self, progress: bool) -> list[CampaignRun]:
         runs: list[CampaignRun] = []
         af_by = {a.label: a for a in self.airframes}
         plant_by = {p.label: p for p in self.plants}
         values = self.axis_values()
-        for combo in itertools.product(*(values[a] for a in AXES)):
-            axes = dict(zip(AXES, combo, strict=True))
-            if self._excluded(axes):
-                continue
-            runs.append(self._run(len(runs), axes, af_by[axes["airframe"]], plant_by[axes["plant"]]))
+        total = math.prod(len(values[a]) for a in AXES)
+        with progress_report(total, "expanding the campaign", enabled=progress, unit="run") as bar:
+            for combo in itertools.product(*(values[a] for a in AXES)):
+                bar.update()
+                axes = dict(zip(AXES, combo, strict=True))
+                if self._excluded(axes):
+                    continue
+                runs.append(self._run(len(runs), axes, af_by[axes["airframe"]], plant_by[axes["plant"]]))
         return runs
 
     def _run(self, index: int, axes: dict[str, Any], af: AirframeEntry, plant: PlantEntry) -> CampaignRun:
@@ -302,11 +315,12 @@ def failure_events(value: str, detection_delay: float) -> tuple[Any, ...]:
     return tuple(parse_fail_rotor(part, None, detection_delay) for part in value.split("+"))
 
 
-def load_spec(path: str | Path) -> CampaignSpec:
-    """Read a campaign spec TOML file (module docstring); InputError naming the file and the entry."""
+def load_spec(path: str | Path, progress: bool = False) -> CampaignSpec:
+    """Read a campaign spec TOML file (module docstring); InputError naming the file and the entry. Every run is
+    expanded (and its scenario validated) now, with ``progress`` on stderr for a long expansion."""
     p = Path(path)
     data = read_toml(p, "campaign spec")
-    return _from_dict(data, p.resolve().parent, str(p), p.stem)
+    return _from_dict(data, p.resolve().parent, str(p), p.stem, progress)
 
 
 def spec_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
@@ -522,7 +536,7 @@ def _exclude(source: str, value: Any, axis_values: dict[str, tuple[Any, ...]],
     return tuple(out)
 
 
-def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> CampaignSpec:
+def _from_dict(data: Any, base: Path, source: str, default_name: str | None, progress: bool = False) -> CampaignSpec:
     if not isinstance(data, dict):
         raise InputError(f"{source}: a campaign spec is a table of keys, got {type(data).__name__}")
     unknown = sorted(set(data) - set(SPEC_KEYS))
@@ -606,7 +620,7 @@ def _from_dict(data: Any, base: Path, source: str, default_name: str | None) -> 
                         latency_compensation=compensate,
                         lost_threshold=float(lost), exclude=exclude, base_dir=base)
     try:  # every run's scenario is built (validated) now, not when the run starts
-        runs = spec.runs()
+        runs = spec.runs(progress)
     except InputError as exc:
         entry = next((key for field, key in (("duration", "duration"), ("delay", "delays"), ("failures", "failures"))
                       if f"TrackingScenario.{field}" in str(exc)), "runs")

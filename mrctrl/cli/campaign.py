@@ -82,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
     from ..outcome import EXIT_CODES
 
     try:
-        spec = load_spec(args.spec)
+        spec = load_spec(args.spec, progress=not args.quiet)
         result = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                               retry_failed=args.retry_failed, force=args.force, progress=not args.quiet)
     except CampaignInterrupted as exc:
