@@ -178,7 +178,7 @@ def _cannot_fly(sim: SimulationResult) -> str:
         gone.append(idx)
         failed = sim.airframe.with_failed_rotors(gone)
         if len(failed.failed_rotors) >= failed.n_rotors or not static_hover(failed).equilibrium:
-            z = np.asarray(sim.states)[:, 2] if len(sim.t) else np.zeros(1)
+            z = sim.position[:, 2] if len(sim.t) else np.zeros(1)
             k = int(np.searchsorted(sim.t, ev.time))
             fall = float(z[min(k, z.size - 1)] - z[-1])
             motors = ", ".join(str(i + 1) for i in gone)

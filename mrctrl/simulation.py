@@ -806,14 +806,22 @@ def _run_compiled(law: CompiledLaw, runners: Callable[[bool], BlockRunner], inte
     return ExitStatus.COMPLETED, "", steps, c
 
 
+def check_run_length(duration: float, dt: float, owner: str = "duration", n_columns: int | None = None) -> float:
+    """The plant steps of a run of ``duration`` [s] at ``dt`` [s] (both positive); InputError naming ``owner`` when
+    there are more than :data:`MAX_SAMPLES` (also for an infinite count, before anything rounds it). ``n_columns``:
+    the stored columns, for the memory the message gives."""
+    steps = duration / dt
+    if steps > MAX_SAMPLES:
+        need = "" if n_columns is None else f" (this one would need {steps * 8.0 * n_columns / 2**30:.3g} GiB)"
+        raise InputError(f"{owner} {duration:g} s at dt {dt:g} s is {steps:.3g} plant steps; a run stores at most "
+                         f"{MAX_SAMPLES:.0e} samples{need}: shorten it or raise dt")
+    return steps
+
+
 def _check_duration(duration: Any, dt: Any, n_columns: int) -> tuple[float, float, int]:
     duration = positive("duration [s]", duration)
     dt = positive("dt [s]", dt)
-    steps = duration / dt
-    if steps > MAX_SAMPLES:
-        gib = steps * 8.0 * n_columns / 2**30
-        raise InputError(f"duration {duration:g} s at dt {dt:g} s is {steps:.3g} plant steps; a run stores at most "
-                         f"{MAX_SAMPLES:.0e} samples (this one would need {gib:.3g} GiB): shorten it or raise dt")
+    steps = check_run_length(duration, dt, n_columns=n_columns)
     steps_i = int(round(steps))
     if abs(steps_i * dt - duration) > 1e-9 * max(1.0, duration):
         raise InputError(f"duration {duration!r} s is not a multiple of dt {dt!r} s")

@@ -25,7 +25,7 @@ from mrctrl.ground import Ground
 from mrctrl.outcome import SATURATION_LIMIT, OutcomeRules
 from mrctrl.plant import PlantModel, RotorFailureEvent, SensorModel, check_failure_events, get_plant, parse_delay
 from mrctrl.references import REFERENCES, get_reference
-from mrctrl.simulation import MAX_SAMPLES
+from mrctrl.simulation import check_run_length
 from mrctrl.tabulated import load_reference_csv
 from mrctrl.validation import finite, positive
 from mrctrl.wind import parse_wind_spec
@@ -196,10 +196,7 @@ class TrackingScenario:
             set_(self, name, positive(f"TrackingScenario.{name} [s]", getattr(self, name)))
         if self.duration is not None:
             set_(self, "duration", positive("TrackingScenario.duration [s]", self.duration))
-            steps = self.duration / self.plant_dt
-            if steps > MAX_SAMPLES:  # (and before simulated_duration rounds an infinite step count)
-                raise InputError(f"TrackingScenario.duration {self.duration:g} s at plant_dt {self.plant_dt:g} s is "
-                                 f"{steps:.3g} plant steps; a run stores at most {MAX_SAMPLES:.0e} samples: shorten it")
+            check_run_length(self.duration, self.plant_dt, "TrackingScenario.duration")  # before it is rounded
         self._check_times_within_the_run()
 
     def _check_times_within_the_run(self) -> None:
