@@ -45,15 +45,17 @@ class Case:
     setup: Callable[[Path], None] | None = None
     no_folder: str | None = None  # a path (relative to the work folder) that must not exist afterwards
     input: bytes | None = None
+    preload: bool = False  # run with the foreign HPIPM / BLASFEO of tests/test_private_hpipm.py in LD_PRELOAD
     check: Callable[[subprocess.CompletedProcess[bytes], Path], str] | None = field(default=None, repr=False)
 
 
-def _mrctrl(argv: list[str], cwd: Path, stdin: bytes | None = None) -> tuple[subprocess.CompletedProcess[bytes] | None,
-                                                                             float]:
+def _mrctrl(argv: list[str], cwd: Path, stdin: bytes | None = None, preload: list[str] | None = None
+            ) -> tuple[subprocess.CompletedProcess[bytes] | None, float]:
+    env = {**os.environ, "LD_PRELOAD": " ".join(preload)} if preload else None
     start = time.perf_counter()
     try:
         proc = subprocess.run([sys.executable, "-m", "mrctrl", *argv], cwd=cwd, input=stdin, capture_output=True,
-                              timeout=TIME_LIMIT)
+                              timeout=TIME_LIMIT, env=env)
     except subprocess.TimeoutExpired:
         return None, time.perf_counter() - start
     return proc, time.perf_counter() - start
@@ -131,6 +133,18 @@ def _nul_lines(proc: subprocess.CompletedProcess[bytes], work: Path) -> str:
     return "" if words == ["invalid_input", "optimal"] else f"wrong answer (answers {words})"
 
 
+def _foreign_hpipm(work: Path) -> list[str]:
+    """acados-like libhpipm.so / libblasfeo.so(.0) whose every function exits the process with code 86."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_private_hpipm import foreign_libraries
+
+    return foreign_libraries(work)
+
+
+def _no_foreign_call(proc: subprocess.CompletedProcess[bytes], work: Path) -> str:
+    return "wrong answer (called the foreign HPIPM)" if b"foreign" in proc.stderr else ""
+
+
 def cases() -> list[Case]:
     every = [a for m in range(1, 7) for a in ("--fail-rotor", f"{m}@1")]
     track = ["track", "--trajectory", "hover", "--controller", "se3", "--quiet", "--out", "o"]
@@ -188,13 +202,17 @@ def cases() -> list[Case]:
         # the exported C
         Case("E exported C", "a NUL byte in an allocate_cli line (built with -Werror)",
              ["export", "c", "--allocator", "--out", "c", "--quiet"], 0, check=_nul_lines),
+        # another HPIPM in the process
+        *[Case("H another HPIPM", f"track --controller mpc --solver {solver}, a foreign HPIPM preloaded",
+               ["track", "--trajectory", "figure8", "--controller", "mpc", "--solver", solver, "--duration", "1",
+                "--quiet", "--out", "o"], 0, preload=True, check=_no_foreign_call) for solver in ("fast", "sqp")],
     ]
 
 
 def run_case(case: Case, work: Path) -> tuple[str, float]:
     if case.setup is not None:
         case.setup(work)
-    proc, seconds = _mrctrl(case.argv, work, case.input)
+    proc, seconds = _mrctrl(case.argv, work, case.input, _foreign_hpipm(work) if case.preload else None)
     if proc is None:
         return "hang", seconds
     err = proc.stderr.decode(errors="replace")

@@ -47,6 +47,9 @@ Environment variables:
   is not a positive number raises :class:`mrctrl.errors.InputError`.
 - ``CC``: the C compiler.
 
+The folder also holds ``private-hpipm-<key>/``, the NMPC's renamed copies of HPIPM and BLASFEO
+(:mod:`mrctrl.private_hpipm`).
+
 Files of earlier cache layouts and temporary files left by killed processes (``.*.tmp``) are ignored; delete
 the folder to reclaim the space.
 """

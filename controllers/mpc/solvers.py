@@ -34,6 +34,7 @@ from typing import Any
 import casadi as ca
 
 from mrctrl.errors import InputError
+from mrctrl.private_hpipm import use_private_hpipm_plugin
 
 from .config import SOLVER_NAMES
 from .nlp import NLPBackend
@@ -45,6 +46,7 @@ from .step import StructuredRTI
 def available_solvers() -> tuple[str, ...]:
     """The solver names usable with this CasADi build."""
     names = ["fast", "rti-dense", "ipopt"]
+    use_private_hpipm_plugin()  # before CasADi loads its hpipm plugin: see mrctrl.private_hpipm
     if ca.has_conic("hpipm"):
         names.append("sqp")
     if ca.has_nlpsol("fatrop"):

@@ -83,6 +83,7 @@ import numpy as np
 
 from mrctrl.codegen import DEFAULT_FLAGS, CodegenWarning, compile_function
 from mrctrl.conventions import N_EULER_STATES, N_QUATERNION_STATES, quaternion_state_to_euler_state
+from mrctrl.private_hpipm import hpipm_link_flags, use_private_hpipm_plugin
 from mrctrl.references import has_symbolic_form, symbolic_reference_states
 
 from ..targets import TargetGenerator
@@ -140,11 +141,12 @@ QP's own units (steps of u/u_max and of the states). A relative test (scaled by 
 
 
 def hpipm_flags() -> tuple[str, ...]:
-    """Compiler flags that build a Function containing CasADi's hpipm conic against the HPIPM and BLASFEO
-    libraries shipped with CasADi."""
+    """Compiler flags that build a Function containing CasADi's hpipm conic against private, renamed copies
+    of the HPIPM and BLASFEO libraries shipped with CasADi (:mod:`mrctrl.private_hpipm`): another HPIPM
+    loaded in the process (acados') cannot take their place."""
     root = os.path.dirname(ca.__file__)
-    return (*DEFAULT_FLAGS, "-Wl,--no-as-needed", f"-I{os.path.join(root, 'include')}", f"-L{root}",
-            f"-Wl,-rpath,{root}", "-lhpipm", "-lblasfeo")
+    return (*DEFAULT_FLAGS, "-Wl,--no-as-needed", f"-I{os.path.join(root, 'include')}",
+            *hpipm_link_flags())
 
 
 _HPIPM_PROB = re.compile(r"^(\s*)struct casadi_hpipm_prob p;$", re.M)
@@ -871,6 +873,7 @@ class StructuredRTI:
                       args: list[ca.MX], certificate: ca.Function, structure: dict[str, Any]) -> ca.Function:
         """(g, a nonzeros, lba, uba, lbx, ubx) -> (z, primal residual, dual residual): HPIPM with ``mode``,
         ``mu0`` and iteration ``limit``, and the KKT ``certificate`` (:meth:`_certificate`) of its answer."""
+        use_private_hpipm_plugin()
         conic = ca.conic(name + "_hpipm", "hpipm", {"h": H.sparsity(), "a": spA}, {
             "N": structure["N"], "nx": structure["nx"], "nu": structure["nu"], "ng": structure["ng"],
             "inf": _HPIPM_INF, "error_on_fail": False,
