@@ -7,6 +7,7 @@ Rotor indices in the API are 0-based array indices; motor *numbers* (PX4, CLI) a
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -47,6 +48,20 @@ def _finite_vector(name: str, value: Any, length: int) -> tuple[float, ...]:
     if not np.all(np.isfinite(arr)):
         raise AirframeError(f"{name} must be finite, got {value!r}")
     return tuple(float(v) for v in arr)
+
+
+def _no_overflow(af: Airframe) -> None:
+    """Refuse finite parameters whose products overflow: the weight m g, the thrust b omega_max^2 and drag torque
+    d omega_max^2 of a rotor at full speed (a mass of 1e308 kg gave an infinite weight)."""
+    w2 = af.omega_max * af.omega_max
+    if not math.isfinite(w2):
+        raise AirframeError(f"Airframe.omega_max [rad/s] = {af.omega_max!r} is too large: omega_max^2 overflows")
+    for name, value, product in (("mass [kg]", af.mass, af.mass * GRAVITY),
+                                 ("thrust_coefficient [N s^2]", af.thrust_coefficient, af.thrust_coefficient * w2),
+                                 ("drag_coefficient [N m s^2]", af.drag_coefficient, af.drag_coefficient * w2)):
+        if not math.isfinite(product):
+            what = "its weight m g" if name.startswith("mass") else "its value times omega_max^2 (full speed)"
+            raise AirframeError(f"Airframe.{name} = {value!r} is too large: {what} overflows")
 
 
 def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
@@ -190,6 +205,7 @@ class Airframe:
                 f"Airframe.omega_max must exceed omega_min, got omega_max={self.omega_max!r} "
                 f"<= omega_min={self.omega_min!r}"
             )
+        _no_overflow(self)
         drag = _finite_vector("Airframe.body_drag [N s/m]", self.body_drag, 3)
         if min(drag) < 0:
             raise AirframeError(f"Airframe.body_drag must be >= 0, got {self.body_drag!r}")

@@ -39,6 +39,11 @@ BAD_AIRFRAMES = [
     ({"body_drag": (0.1, -0.1, 0.1)}, r"body_drag must be >= 0"),
     ({"failed_rotors": (6,)}, r"failed_rotors must be 0-based indices in \[0, 5\], got \[6\]"),
     ({"name": ""}, r"name must be a non-empty string"),
+    # finite values whose products overflow (a mass of 1e308 kg gave an infinite weight, refused later and unnamed)
+    ({"mass": 1e308}, r"Airframe.mass \[kg\] = 1e\+308 is too large: its weight m g overflows"),
+    ({"omega_max": 1e200}, r"Airframe.omega_max \[rad/s\] = 1e\+200 is too large: omega_max\^2 overflows"),
+    ({"thrust_coefficient": 1e303}, r"thrust_coefficient \[N s\^2\] = 1e\+303 is too large"),
+    ({"drag_coefficient": 1e303}, r"drag_coefficient \[N m s\^2\] = 1e\+303 is too large"),
 ]
 
 

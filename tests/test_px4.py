@@ -367,6 +367,7 @@ BAD_FILES = [
     (*_replace("# mrctrl.mass", "# mrctrl.mass = heavy"), r"mrctrl.mass = 'heavy' is not valid JSON"),
     (*_replace("# mrctrl.mass", '# mrctrl.mass = "heavy"'), r"mrctrl.mass must be a number, got 'heavy'"),
     (*_replace("# mrctrl.mass", "# mrctrl.mass = -1"), r"Airframe.mass \[kg\] must be > 0 and finite, got -1"),
+    (*_replace("# mrctrl.mass", "# mrctrl.mass = 1e308"), r"Airframe.mass \[kg\] = 1e\+308 is too large"),
     (*_replace("# mrctrl.mass", "# mrctrl.masss = 1"), r"unknown key mrctrl.masss"),
     (*_replace("# mrctrl.mass", "# mrctrl.mass 2.5"), r"malformed mrctrl comment"),
     (*_replace("# mrctrl.mass", "# mrctrl.schema = 1"), r"mrctrl.schema given twice"),
