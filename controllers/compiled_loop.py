@@ -28,7 +28,10 @@ certificate, bound violation and attainment error (scaled units, NaN-free: 0 whe
 The generated C calls DAQP: it is linked against the library CasADi ships (:func:`daqp_flags`), and
 :func:`patch_daqp_codegen` removes the generated early return on a DAQP failure (CasADi 3.8 ignores
 ``error_on_fail=False`` in generated code, which would abort a whole block); the certificate judges the
-answer instead, as in the Python allocator.
+answer instead, as in the Python allocator. Where the Python fast path first calls its compiled C solver
+(:mod:`controllers.allocation.native`: unique and redundant layouts), the generated C does too: the allocator's
+``embeddable_function`` holds a placeholder whose body ``codegen_patch`` replaces by that solver, so a compiled
+loop's allocation is ``QPAllocator.allocate``'s bit for bit (before, the CasADi + DAQP path, within 1e-9).
 
 Applies when the controller's allocator is the default loop-safe QP allocator on the ``"fast"`` backend
 (without ``compiled=True``, whose pieces are already external libraries) and its observer a
@@ -156,8 +159,10 @@ class SymbolicAllocator:
                                 "allocator")
         qp = allocator.qp
         solver = qp.solver
-        # the Function without the natively compiled allocation (a library of its own), generated into the loop
-        f = getattr(solver, "portable_function", None) or getattr(solver, "function", None)
+        # the Function with the native solver as a placeholder (its body patched into the loop's generated C, so
+        # that the loop answers as QPAllocator.allocate does, bit for bit), or the plain one
+        f = getattr(solver, "embeddable_function", None) or getattr(solver, "function", None)
+        self.patch: Callable[[str], str] = getattr(solver, "codegen_patch", lambda code: code)
         n = qp.problem.n
         if not isinstance(f, ca.Function) or f.n_in() != 1 or f.sparsity_out(0).numel() != n + 15:
             raise NotCompilable(f"the QP allocator's backend {qp.backend!r} has no CasADi Function of the fast "
@@ -258,8 +263,11 @@ def build_law(controller: Any, name: str, key: tuple[Any, ...], wrench_law: Call
         if obs is not None:
             obs.store(state[n + 1:])
 
+    def patch(code: str, native: Callable[[str], str] = allocation.patch) -> str:
+        return native(patch_daqp_codegen(code))
+
     return CompiledLaw(law, c0, reference, tuple((s.value, s.fallback) for s in STATUS_ORDER), store,
-                       daqp_flags(), patch_daqp_codegen, name, law_key)
+                       daqp_flags(), patch, name, law_key)
 
 
 def _defining_class(controller: Any) -> type:

@@ -8,7 +8,7 @@ computation is the one of :class:`controllers.allocation.QPAllocator` with the `
   fast Function without its natively compiled part of :mod:`controllers.allocation.native`) -- the same graph
   (scaling, the DAQP QP or the priority sequence of QPs, clipping, the optimality certificate, the achieved
   wrench) as the Python fast path, so the export follows the allocator.
-* ``<prefix>_native.c`` (redundant layouts, where the fast path uses it): that native C solver with the
+* ``<prefix>_native.c`` (redundant and unique layouts, where the fast path uses it): that native C solver with the
   layout's data as a constant, tried first exactly as the Python Function does, the QPs only when it has no
   certified answer: the commands are the Python ones bit for bit (the DAQP levels alone were up to 5e-6 of
   hover off on extreme requests).
@@ -376,7 +376,7 @@ def _generate_casadi(f: ca.Function, name: str) -> tuple[str, str]:
 
 
 _NATIVE_PART = """
-/* Redundant layout: QPAllocator's fast path first runs its compiled C solver (${{prefix}}_native.c, from
+/* QPAllocator's fast path first runs its compiled C solver (${{prefix}}_native.c, from
    controllers/allocation/native.c) and the CasADi + DAQP allocation only when that has no certified answer. */
 int {prefix}_native(const double wrench[6], double out[{n} + 16]);
 static double s_native_out[{n} + 16];
@@ -499,7 +499,7 @@ def export_allocator_c(airframe: Airframe, out_dir: str | os.PathLike[str], *, p
                           f"(wrench[6]) -> (out[{n + 15}]) = [u, achieved, certificate, violation, error, wrench]")
     qp_code, qp_header = _generate_casadi(f, f"{prefix}_qp")
     qp_code = UNUSED_PARAMETERS_OFF + _patch_generated(qp_code)
-    native = _native_code(alloc, prefix)  # redundant layouts: the C solver QPAllocator's fast path calls first
+    native = _native_code(alloc, prefix)  # where QPAllocator's fast path calls its C solver first
 
     levels = p.priorities
     labels = WRENCH_LABELS
@@ -530,7 +530,7 @@ def export_allocator_c(airframe: Airframe, out_dir: str | os.PathLike[str], *, p
         "native_object": f"{prefix}_native.o " if native else "",
         "native_first": "use_native() ? 0 : " if native else "",
         "native_part": _NATIVE_PART.format(prefix=prefix, n=n) if native else "",
-        "native_readme": (f"`{prefix}_native.c` (the redundant layout's C solver, tried before the QPs: "
+        "native_readme": (f"`{prefix}_native.c` (the layout's C solver, tried before the QPs: "
                           "mrctrl's `controllers/allocation/native.c`), ") if native else "",
     }
     values["banner"] = T.BANNER.substitute(values)

@@ -1,4 +1,5 @@
-"""The compiled C allocation of redundant layouts (controllers/allocation/native.py, issue 12 item 4).
+"""The compiled C allocation of redundant and unique layouts (controllers/allocation/native.py, issue 12 item 4;
+unique layouts and the form embedded in compiled loops: issue 22 items 3 and 4).
 
 On rings of 8-32 rotors (random tangential tilt, phase and spins) every answer is finite, within the limits, has
 the right status and equals an independent exact reference to 1e-9 of the hover command: attainable requests the
@@ -69,8 +70,11 @@ def tie_break(p, x0):
 def reference(p, w):
     """(exact answer [rad^2/s^2], attainable) for the request w: BVLS's least-squares optimum, then the tie-break."""
     w_s = w / p.wrench_scale
-    sol = lsq_linear(p.A, w_s, bounds=(p.x_min, p.x_max + 1e-300), method="bvls", tol=1e-15, max_iter=5000)
-    x = np.clip(sol.x, p.x_min, p.x_max)
+    working = p.u_max > p.u_min  # a failed rotor is held at zero, not a variable (BVLS misreads a [0, 0] box)
+    sol = lsq_linear(p.A[:, working], w_s, bounds=(p.x_min[working], p.x_max[working]), method="bvls", tol=1e-15,
+                     max_iter=5000)
+    x = np.zeros(p.n)
+    x[working] = np.clip(sol.x, p.x_min[working], p.x_max[working])
     return tie_break(p, x) * p.u_scale, bool(np.max(np.abs(p.A @ x - w_s)) <= 1e-9)
 
 
@@ -222,3 +226,55 @@ def test_without_a_compiler_the_daqp_levels_answer(monkeypatch):
     a = np.array([alloc.allocate(w).omega_squared for w in W])
     b = np.array([plain.allocate(w).omega_squared for w in W])
     assert np.max(np.abs(a - b)) / float(np.max(p.hover_command)) <= EXACT
+
+
+UNIQUE = {"tangential hexa (6 rotors, rank 6)": airframes.default(tilt_deg=20, scheme="tangential"),
+          "radial hexa (6, rank 6)": airframes.default(tilt_deg=20),
+          "quad X (4, rank 4)": airframes.quad_x(),
+          "tangential hexa, motor 2 failed (5, rank 5)":
+              airframes.default(tilt_deg=20, scheme="tangential").with_failed_rotors([1])}
+
+
+@pytest.mark.parametrize("name", list(UNIQUE))
+def test_unique_layouts_are_answered_by_the_c_path_exactly(name):
+    """One command per wrench (rank = working rotors): the C path answers (L1 by Lawson-Hanson, unique) and
+    matches the independent reference, and the DAQP QP in wrench coordinates, to 1e-9 of hover."""
+    alloc = QPAllocator(UNIQUE[name])
+    p = alloc.problem
+    assert p.exact.unique and alloc.solver.native
+    hover = float(np.max(p.hover_command))
+    W = requests(p, np.random.default_rng(3), 80)
+    portable = alloc.solver.portable_function
+    certified = 0
+    for w in W:
+        ref, attainable = reference(p, w)
+        r = alloc.allocate(w)
+        assert r.status is (AllocationStatus.OPTIMAL if attainable else AllocationStatus.SATURATED), r.message
+        assert np.max(np.abs(r.omega_squared - ref)) / hover <= EXACT
+        assert np.max(np.abs(np.array(portable(w)).ravel()[:p.n] - r.omega_squared)) / hover <= EXACT
+        ok, u = native_ok(alloc, w)
+        certified += ok
+        if ok:
+            np.testing.assert_array_equal(u, r.omega_squared)
+    assert certified >= 0.95 * len(W), certified
+
+
+@pytest.mark.parametrize("af", [ring(8), airframes.default(), airframes.default(tilt_deg=20, scheme="tangential")],
+                         ids=["ring 8 (redundant)", "flat hexa (redundant)", "tangential hexa (unique)"])
+def test_the_embedded_solver_gives_allocate_bit_for_bit(af):
+    """What compiled closed loops embed (issue 22 item 3): embeddable_function with codegen_patch, compiled as one
+    generated file, answers as QPAllocator's fast path does, bit for bit, on attainable and saturated requests;
+    evaluated without the patch it is the CasADi/DAQP path."""
+    from controllers.compiled_loop import daqp_flags, patch_daqp_codegen
+    from mrctrl.codegen import compile_function
+
+    alloc = QPAllocator(af)
+    solver, p = alloc.solver, alloc.problem
+    assert solver.native
+    f = solver.embeddable_function
+    embedded = compile_function(f, daqp_flags(), lambda code: solver.codegen_patch(patch_daqp_codegen(code)))
+    assert embedded is not f, "not compiled"
+    W = requests(p, np.random.default_rng(12), 60)
+    for w in W:
+        np.testing.assert_array_equal(np.array(embedded(w)).ravel(), np.array(solver.function(w)).ravel())
+        np.testing.assert_array_equal(np.array(f(w)).ravel(), np.array(solver.portable_function(w)).ravel())

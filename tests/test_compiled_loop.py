@@ -18,6 +18,7 @@ from controllers.geometric import GeometricController
 from controllers.tracking import TrackingScenario, run_scenario
 from mrctrl import airframes
 from mrctrl.closed_loop import CompiledLaw, NotCompilable
+from mrctrl.codegen import compile_function
 from mrctrl.errors import InputError
 from mrctrl.plant import Dispersion, MotorDynamics, PlantModel, RotorAerodynamics, RotorFailureEvent, SensorModel
 from mrctrl.protocols import CompiledController
@@ -258,8 +259,9 @@ def test_the_compiled_law_never_commands_nan_and_keeps_the_safe_command_semantic
     y = REF.initial_state()
     safe = ctrl.allocator.qp.safe_command(None)
 
-    def call(state, law=law):
-        u, c_next, diag = (np.array(v).ravel() for v in law.function(1.0, state, c, r))
+    def call(state, law=law):  # the law as the loop runs it: compiled with its patches (the native solver)
+        f = compile_function(law.function, law.flags, law.patch)
+        u, c_next, diag = (np.array(v).ravel() for v in f(1.0, state, c, r))
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(c_next)) and np.all(np.isfinite(diag))
         return u, STATUS_ORDER[int(diag[0])]
 
@@ -281,10 +283,11 @@ def test_the_compiled_law_never_commands_nan_and_keeps_the_safe_command_semantic
         zero_q = y.copy()
         zero_q[3:7] = 0.0
         assert call(zero_q)[1] is ControlStatus.INVALID_STATE
-    # every answer fails the certificate
+    # every answer fails the certificate: the DAQP QP (regularised: no native solver, whose answers can be exact)
     strict = CONTROLLERS[kind](af, REF)
     strict.allocator = LoopSafeAllocator(af)
-    strict.allocator.qp = QPAllocator(af, kkt_tolerance=1e-300)
+    strict.allocator.qp = QPAllocator(af, kkt_tolerance=1e-300, regularization=1e-9)
+    assert not strict.allocator.qp.solver.native
     u, status = call(y, strict.compiled_law())
     assert status is ControlStatus.ALLOCATION_FAILED and np.array_equal(u, safe)
     assert strict.step(1.0, y).status.fallback  # Python: BVLS recovery (which fails this tolerance too)
@@ -295,14 +298,14 @@ def test_a_qp_solver_failure_inside_a_block_gives_the_safe_command_and_the_block
     """DAQP stopped after 2 iterations fails on most steps: the generated code must not abort the compiled
     call (patch_daqp_codegen); the certificate rejects the answer and the step applies the safe command
     (allocation_failed), where the Python allocator recovers with BVLS (allocation_fallback), from the same
-    first step on."""
+    first step on. (Regularised, so that DAQP answers every step: the native solver does not apply.)"""
     af = AIRFRAMES["tangential"]
     ref = FigureEight(size_x=6, size_y=4, period=4)
     logs = {}
     for loop in ("python", "compiled"):
         ctrl = LQRController(af, ref)
         ctrl.allocator = LoopSafeAllocator(af)
-        ctrl.allocator.qp = QPAllocator(af, backend_options={"iter_limit": 2})
+        ctrl.allocator.qp = QPAllocator(af, regularization=1e-9, backend_options={"iter_limit": 2})
         res = simulate(af, 1.5, x0=ref.initial_state(), controller=ctrl, loop=loop)
         assert res.completed and res.loop == loop and np.all(np.isfinite(res.omega_squared))
         logs[loop] = [e["status"] for e in res.controller_log]

@@ -297,12 +297,14 @@ def test_make_check_reproduces_the_python_answers(built):
         assert len(rows) > 200 and rows[-1].endswith("invalid_input")
 
 
-def test_a_redundant_layout_exports_the_native_solver_and_gives_the_python_commands_bit_for_bit(built):
-    """The flat Hexa X (rank 4 < 6 rotors): QPAllocator's fast path tries its native C solver first, so the
-    export does too (the DAQP levels alone are up to 5e-6 of hover off on extreme requests)."""
-    flat, tangential = built["flat"], built["nominal"]
-    assert any(f.endswith("_native.c") for f in flat.files)
-    assert not any(f.endswith("_native.c") for f in tangential.files)  # rank 6 = 6 rotors: one QP, no native
-    W = wrench_set(flat.allocator, 1000, seed=11)
-    U, _ = flat.run_cli(W)
-    np.testing.assert_array_equal(U, flat.allocator.allocate_batch(W).omega_squared)
+@pytest.mark.parametrize("name", ["flat", "nominal"])
+def test_the_native_solver_is_exported_and_gives_the_python_commands_bit_for_bit(built, name):
+    """The flat Hexa X (rank 4 < 6 rotors, redundant) and the tangential one (rank 6 = 6 rotors, unique):
+    QPAllocator's fast path tries its native C solver first, so the export does too (the DAQP levels alone are
+    up to 5e-6 of hover off on extreme requests)."""
+    export = built[name]
+    assert export.allocator.solver.native
+    assert any(f.endswith("_native.c") for f in export.files)
+    W = wrench_set(export.allocator, 1000, seed=11)
+    U, _ = export.run_cli(W)
+    np.testing.assert_array_equal(U, export.allocator.allocate_batch(W).omega_squared)

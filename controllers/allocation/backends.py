@@ -217,6 +217,7 @@ class CasadiDaqpBackend:
         self._daqp_options = {**FAST_DAQP_OPTIONS, **(options or {})}
         self._native = self._native_available() if native else False
         self._portable: ca.Function | None = None
+        self._embeddable: ca.Function | None = None
         n = problem.n
         # The buffers read/write these arrays in place: never rebind them.
         self.wrench_in = np.zeros(6)
@@ -245,8 +246,9 @@ class CasadiDaqpBackend:
 
     @property
     def native(self) -> bool:
-        """True when unattainable requests on this redundant layout are solved by the compiled C solver of
-        :mod:`.native` (the DAQP levels only when it has no certified answer)."""
+        """True when this layout's requests are first answered by the compiled C solver of :mod:`.native`
+        (redundant and unique layouts without priorities or regularisation; the DAQP QPs only when it has no
+        certified answer)."""
         return self._native
 
     @property
@@ -259,12 +261,34 @@ class CasadiDaqpBackend:
             self._portable = self.build_function(False, native=False)
         return self._portable
 
+    @property
+    def embeddable_function(self) -> ca.Function:
+        """:attr:`function` for generated C (compiled closed loops): where :attr:`native`, the native solver's call
+        is a placeholder that :meth:`codegen_patch` turns into the solver, so that the generated code answers as
+        :attr:`function` does, bit for bit; evaluated without the patch, it is :attr:`portable_function`."""
+        if not self._native:
+            return self._functions[False]
+        if self._embeddable is None:
+            self._embeddable = self.build_function(False, embedded=True)
+        return self._embeddable
+
+    def codegen_patch(self, code: str) -> str:
+        """The generated C of :attr:`embeddable_function` (or of code that calls it) with the native solver in
+        place of its placeholder (:func:`.native.patch_native`); other code as it is."""
+        if not self._native:
+            return code
+        from .native import patch_native
+
+        ex = self.problem.exact
+        return patch_native(code, self.problem.n, ex.k, ex.rank, False)
+
     def _native_available(self) -> bool:
-        """Whether the compiled C allocation of :mod:`.native` applies: the redundant formulation (no priorities,
-        eps = 0, 0 < rank < working rotors) on layouts with ``weakest_direction`` >= :data:`PIVOTED_MIN_WEAKEST`
-        (its least squares use the columns of A directly), and a working C compiler."""
+        """Whether the compiled C allocation of :mod:`.native` applies: the redundant or unique formulation (no
+        priorities, eps = 0, 0 < rank <= working rotors) on layouts with ``weakest_direction`` >=
+        :data:`PIVOTED_MIN_WEAKEST` (its least squares use the columns of A directly), and a working C compiler."""
         p = self.problem
-        if self.formulation != "redundant" or p.exact.rank == 0 or p.weakest_direction < PIVOTED_MIN_WEAKEST:
+        if self.formulation not in ("redundant", "unique") or p.exact.rank == 0 \
+                or p.weakest_direction < PIVOTED_MIN_WEAKEST:
             return False
         from .native import native_function
 
@@ -622,9 +646,10 @@ class CasadiDaqpBackend:
                            [choose(ok_fast, *slow_args)])
 
     # ------------------------------------------------------------------ the Function
-    def build_function(self, slew: bool, native: bool = True) -> ca.Function:
+    def build_function(self, slew: bool, native: bool = True, embedded: bool = False) -> ca.Function:
         """The allocation as one CasADi Function: (wrench[, previous]) -> out (see :attr:`function`); ``native``:
-        with the compiled C solver where :attr:`native` (False: CasADi and DAQP only)."""
+        with the compiled C solver where :attr:`native` (False: CasADi and DAQP only); ``embedded``: that solver
+        as the placeholder of :func:`.native.native_placeholder`, for generated code (:attr:`embeddable_function`)."""
         p, ex, n = self.problem, self.problem.exact, self.problem.n
         k, r = ex.k, ex.rank
         args = [ca.MX.sym("wrench", 6)] + ([ca.MX.sym("previous", n)] if slew else [])
@@ -665,9 +690,9 @@ class CasadiDaqpBackend:
         if not (native and self._native):
             return ca.Function(name, args, [out], names, ["out"])
         # the compiled C allocation (.native) first; this Function's CasADi/DAQP path when it has no certified answer
-        from .native import native_function
+        from .native import native_function, native_placeholder
 
-        compiled = native_function(n, k, r, slew)
+        compiled = native_placeholder(n, k, r, slew) if embedded else native_function(n, k, r, slew)
         portable = ca.Function(name + "_daqp", args, [out], names, ["out"])
         nat = ca.MX.sym("native", n + 16)
         take = ca.Function(name + "_native_take", [nat, *args], [nat[:n + 15]])

@@ -1,7 +1,7 @@
-/* The fast path of redundant layouts in C (see controllers/allocation/native.py, which compiles it).
+/* The fast path of redundant and unique layouts in C (see controllers/allocation/native.py, which compiles it).
 
    mrctrl_native_solve: the lexicographic problem when the closed-form command is outside the limits.
-   K working rotors, rank R (R < K <= 64, R <= 6), scaled units. Inputs:
+   K working rotors, rank R (R <= K <= 64, R <= 6; R = K: unique layouts, L1's optimum unique), scaled units. Inputs:
      c (R): the request's wrench coordinates; lb (K), ub (K): the bounds;
      x_s (K): the command closest to the preferred one meeting the request, limits ignored (the warm start);
      data: M (R x K, column-major: the wrench coordinates of the commands, U'A_w), Q (K x R, column-major:

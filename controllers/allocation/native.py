@@ -1,4 +1,11 @@
-"""The fast path of redundant layouts as one compiled C call (issue 12, item 4).
+"""The fast path of redundant and unique layouts as one compiled C call (issue 12, item 4; unique layouts and the
+form embedded in compiled closed loops: issue 22, items 3 and 4).
+
+Unique layouts (rank r = k working rotors: tilted hexarotors, quadrotors, a hexarotor after a loss) take the same
+call: L1's optimum is unique there (stage A is the exact command itself, L2 never runs), and the call replaces the
+CasADi/DAQP QP in wrench coordinates, which cost 3.0x numpy pinv + clip per call at 6 rotors (1.5x now).
+Compiled closed loops embed it: :func:`native_placeholder` in the loop's graph, :func:`patch_native` on its
+generated C, so that a compiled loop answers as :meth:`.qp.QPAllocator.allocate` does, bit for bit.
 
 On redundant layouts (k working rotors, rank r < k) an unattainable request cost the CasADi fast path two DAQP QPs
 (L1, L2 of :mod:`.exact`), both cold started: DAQP adds the ~k - 3 active limits one per iteration (34 iterations
@@ -43,7 +50,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from mrctrl.codegen import compile_function
+from mrctrl.codegen import compile_function, replace_generated_body
 
 NATIVE_MAX_ROTORS: int = 64
 """Layouts with more working rotors keep the CasADi/DAQP path (the C code keeps its work arrays on the stack)."""
@@ -71,34 +78,62 @@ def data_size(n: int, k: int, r: int) -> int:
     return 8 + 5 * n + k + 6 * r + k + k * r + 6 * n + 6 + 6 * n + n + 6 * n + 6 + (2 * r * k + k + r * r + 1)
 
 
+def native_name(n: int, k: int, r: int, slew: bool) -> str:
+    """The name of the native allocation's Function for these sizes (also its placeholder's)."""
+    return f"mrctrl_native_n{n}_k{k}_r{r}" + ("_slew" if slew else "")
+
+
+def native_placeholder(n: int, k: int, r: int, slew: bool) -> ca.Function:
+    """A Function with the signature of :func:`native_function` whose output is zeros (so ``ok`` = 0: evaluated
+    as it is, the caller takes the CasADi/DAQP path). :func:`patch_native` replaces its body in generated C by
+    the native solver: how the allocation is embedded in other generated code (compiled closed loops)."""
+    args = [ca.SX.sym("wrench", 6)] + ([ca.SX.sym("previous", n)] if slew else []) + [
+        ca.SX.sym("data", data_size(n, k, r))]
+    names = ["wrench"] + (["previous"] if slew else []) + ["data"]
+    return ca.Function(native_name(n, k, r, slew), args, [ca.SX.zeros(n + 16)], names, ["out"])
+
+
+def _defines(n: int, k: int, r: int, slew: bool) -> str:
+    return f"#define N {n}\n#define K {k}\n#define R {r}\n#define SLEW {int(slew)}\n"
+
+
+def _call(slew: bool) -> str:
+    data = "arg[2]" if slew else "arg[1]"
+    return (f"if (!arg[0] || !{data} || !res[0]{' || !arg[1]' if slew else ''}) return 1;\n"
+            f"  return mrctrl_native_call(arg[0], {'arg[1]' if slew else '0'}, {data}, res[0]);")
+
+
+def patch_native(code: str, n: int, k: int, r: int, slew: bool) -> str:
+    """Generated C in which the placeholder of :func:`native_placeholder` is called, with its body replaced by
+    the native solver (``native.c`` inserted before it, its size macros undefined after it). Code without the
+    placeholder is returned as it is; RuntimeError if the source file is missing or the code has another form."""
+    name = native_name(n, k, r, slew)
+    if f"/* {name}:(" not in code:
+        return code
+    prelude = (_defines(n, k, r, slew) + native_source() + "\n#undef N\n#undef K\n#undef R\n#undef SLEW\n")
+    body = "\n  (void) iw; (void) w; (void) mem;\n  " + _call(slew)
+    return replace_generated_body(code, name, body, prelude)
+
+
 @lru_cache(maxsize=64)
 def native_function(n: int, k: int, r: int, slew: bool) -> ca.Function | None:
     """The compiled allocation for n rotors, k of them working, rank r: (wrench (6)[, previous (n)], data) ->
     out (n + 16) = the fast Function's out (n + 15), then ok (1: certified answer; 0: run the CasADi Function).
-    None when it cannot be compiled or the sizes are outside what it handles (0 < r < k <= n,
+    None when it cannot be compiled or the sizes are outside what it handles (0 < r <= k <= n,
     k <= :data:`NATIVE_MAX_ROTORS`, r <= :data:`NATIVE_MAX_RANK`)."""
-    if not (0 < r < k <= n and k <= NATIVE_MAX_ROTORS and r <= NATIVE_MAX_RANK):
+    if not native_sizes(n, k, r):
         return None
-    name = f"mrctrl_native_n{n}_k{k}_r{r}" + ("_slew" if slew else "")
-    args = [ca.SX.sym("wrench", 6)] + ([ca.SX.sym("previous", n)] if slew else []) + [
-        ca.SX.sym("data", data_size(n, k, r))]
-    names = ["wrench"] + (["previous"] if slew else []) + ["data"]
-    placeholder = ca.Function(name, args, [ca.SX.zeros(n + 16)], names, ["out"])
+    placeholder = native_placeholder(n, k, r, slew)
     try:
         source = _SOURCE.read_text()
     except OSError:  # an installation without the package data: the CasADi/DAQP path only
         return None
-    prev = "arg[1]" if slew else "0"
-    data = "arg[2]" if slew else "arg[1]"
 
     def patch(code: str) -> str:
         if _HOOK not in code or "#include <math.h>" not in code:
             raise RuntimeError("unexpected CasADi generated code: the native allocation solver cannot be inserted")
-        defs = f"#define N {n}\n#define K {k}\n#define R {r}\n#define SLEW {int(slew)}\n"
-        code = code.replace("#include <math.h>", f"#include <math.h>\n{defs}{source}", 1)
-        call = (f"if (!arg[0] || !{data} || !res[0]{' || !arg[1]' if slew else ''}) return 1;\n"
-                f"  return mrctrl_native_call(arg[0], {prev}, {data}, res[0]);")
-        return code.replace(_HOOK, call)
+        code = code.replace("#include <math.h>", f"#include <math.h>\n{_defines(n, k, r, slew)}{source}", 1)
+        return code.replace(_HOOK, _call(slew))
 
     try:
         compiled = compile_function(placeholder, patch=patch)
@@ -107,3 +142,9 @@ def native_function(n: int, k: int, r: int, slew: bool) -> ca.Function | None:
     if compiled is placeholder:  # not compiled (no compiler, MRCTRL_NO_COMPILE, a failed build): not usable
         return None
     return compiled
+
+
+def native_sizes(n: int, k: int, r: int) -> bool:
+    """Whether the native solver handles n rotors, k working, rank r (0 < r <= k <= n, k <=
+    :data:`NATIVE_MAX_ROTORS`, r <= :data:`NATIVE_MAX_RANK`)."""
+    return 0 < r <= k <= n and k <= NATIVE_MAX_ROTORS and r <= NATIVE_MAX_RANK

@@ -44,6 +44,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from mrctrl.codegen import replace_generated_body
+
 UPDATE_TOLERANCE = 1e-12
 """The active-set update's tolerance (``MRCTRL_LQ_TOL`` in ``riccati.c``) on a multiplier's sign and on a bound's
 violation, in the QP's units: a degenerate bound (active, multiplier zero) otherwise flips between fixed and free
@@ -193,23 +195,9 @@ def lq_source(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: i
     return head + _SOURCE.read_text()
 
 
-_SIGNATURE = ("(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {")
-
-
 def patch_lq(source: str, c_code: str) -> str:
     """Replace the generated body of the placeholder :data:`LQ_FUNCTION_NAME` by a call of the Riccati recursion
     ``c_code`` (:func:`lq_source`), inserted before it. Leaves code that does not mention the placeholder as it
     is; refuses code of another form (RuntimeError)."""
-    if LQ_FUNCTION_NAME not in source:
-        return source
-    mark = source.find(f"/* {LQ_FUNCTION_NAME}:(")
-    start = source.find("static int casadi_f", mark)
-    brace = source.find(_SIGNATURE, start)
-    end = source.find("\n}\n", brace)
-    if mark < 0 or start < 0 or brace < 0 or end < 0 or source.find("\n", mark) + 1 != start or source.count(
-            f"/* {LQ_FUNCTION_NAME}:(") != 1:
-        raise RuntimeError(f"CasADi {ca.__version__}'s generated code of {LQ_FUNCTION_NAME} does not have the "
-                           "expected form; patch_lq knows CasADi 3.8")
-    head = source[start:brace + len(_SIGNATURE)]
     body = "\n  (void) iw; (void) w; (void) mem;\n  return mrctrl_lq_riccati(arg, res);"
-    return source[:mark] + c_code + "\n" + source[mark:start] + head + body + source[end:]
+    return replace_generated_body(source, LQ_FUNCTION_NAME, body, c_code)
