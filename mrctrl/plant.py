@@ -736,11 +736,13 @@ def plant_dynamics(n_rotors: int, *, motors: bool, aerodynamics: bool, slew: boo
                        ["x", "u", "wind", "disturbance", "p"], ["xdot"], {"cse": True})
 
 
+@functools.lru_cache(maxsize=64)
 def plant_rk4_step(n_rotors: int, dt: float | None, *, motors: bool, aerodynamics: bool, slew: bool,
                    ground: bool = False) -> ca.Function:
     """One RK4 step of :func:`plant_dynamics` over ``dt`` [s] (quaternion re-normalised, rotor speeds kept
     >= 0): ``(x, u, wind, disturbance, p) -> x_next``; with ``dt`` None the step length is a sixth input ``h``
-    [s] (the latency predictor's steps, :mod:`controllers.latency`)."""
+    [s] (the latency predictor's steps, :mod:`controllers.latency`). Built once per process for its arguments
+    (60 ms with the motors and aerodynamics: most of a compiled closed loop's run before)."""
     f = plant_dynamics(n_rotors, motors=motors, aerodynamics=aerodynamics, slew=slew, ground=ground)
     nx = f.size1_in(0)
     x = ca.SX.sym("x", nx)
@@ -891,6 +893,40 @@ class Sensors:
         if self._sample is None or self._sample[0] != j:
             self._sample = (j, self._noisy(states[j, :N_QUATERNION_STATES]))
         return self._sample[1].copy()
+
+    def compiled_offset(self, per: int, dt: float, steps: int) -> int | None:
+        """The latency in plant steps ``d`` when the controller sees, at every control instant ``k = i per`` of a
+        run of ``steps`` plant steps, the state of step ``max(k - d, 0)`` with ``0 <= d <= per``: what a compiled
+        closed loop reproduces (:mod:`mrctrl.closed_loop`). None when the sampling or latency is another (a sensor
+        slower than the control period, a latency longer than one)."""
+        if self.model.ideal:
+            return 0
+        per, instants = int(per), range(0, max(int(steps), 1), int(per))
+        last = instants[-1]
+        d = last - self.sample_index(last, dt)
+        if not 0 <= d <= per:
+            return None
+        return d if all(self.sample_index(k, dt) == max(k - d, 0) for k in instants) else None
+
+    def noise_rows(self, per: int, dt: float, count: int) -> np.ndarray:
+        """(count, 13) what :meth:`measure` adds at the first ``count`` control instants ``k = i per``, drawn from
+        this object's stream exactly as :meth:`measure` draws (a new draw where the sampled step changes): the
+        position offset (3), the attitude noise as a unit quaternion (4, multiplied on the right), the velocity
+        (3) and rate (3) offsets. Consumes the stream: use a fresh :class:`Sensors` of the run's seed."""
+        m, b = self.model, self.bias
+        js = [self.sample_index(i * per, dt) for i in range(count)]
+        new = np.array([i == 0 or js[i] != js[i - 1] for i in range(count)], dtype=bool)
+        z = self._rng.standard_normal((int(new.sum()), 12))  # the draws of measure(), one (12,) after another
+        which = np.cumsum(new) - 1  # the draw each instant's sample came from
+        v = m.attitude * z[:, 3:6] + b["attitude"]
+        angle = np.linalg.norm(v, axis=1)
+        small = angle < 1e-12  # _rotvec_quaternion's rule, vectorised
+        safe = np.where(small, 1.0, angle)
+        dq = np.where(small[:, None], np.hstack([np.ones((v.shape[0], 1)), 0.5 * v]),
+                      np.hstack([np.cos(safe / 2)[:, None], np.sin(safe / 2)[:, None] * (v / safe[:, None])]))
+        drawn = np.hstack([m.position * z[:, 0:3] + b["position"], dq, m.velocity * z[:, 6:9] + b["velocity"],
+                           m.rates * z[:, 9:12] + b["rates"]])
+        return drawn[which] if count else np.zeros((0, 13))
 
     def _noisy(self, x: np.ndarray) -> np.ndarray:
         m, rng, b = self.model, self._rng, self.bias

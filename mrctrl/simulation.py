@@ -46,7 +46,15 @@ import casadi as ca
 import numpy as np
 
 from .airframe import Airframe
-from .closed_loop import BlockRunner, CompiledLaw, NotCompilable, PlantStep, block_function, delay_line_size
+from .closed_loop import (
+    BlockRunner,
+    CompiledLaw,
+    NotCompilable,
+    PlantStep,
+    block_function,
+    delay_line_size,
+    sensor_slot_size,
+)
 from .codegen import compile_function
 from .conventions import (
     N_EULER_STATES,
@@ -628,8 +636,10 @@ def _log_entry(out: Any, t: float) -> dict[str, Any]:
 
 
 def _compiled_law(controller: Any, loop: str, method: str, plant: PlantModel, delay: Delay,
-                  events: tuple[RotorFailureEvent, ...]) -> tuple[CompiledLaw | None, str]:
-    """(the controller's compiled law, or None and why the Python loop runs)."""
+                  events: tuple[RotorFailureEvent, ...], sensor_latency: int | None = 0
+                  ) -> tuple[CompiledLaw | None, str]:
+    """(the controller's compiled law, or None and why the Python loop runs); ``sensor_latency``:
+    :meth:`mrctrl.plant.Sensors.compiled_offset` of the run (None: sensors only the Python loop reproduces)."""
     offer = getattr(controller, "compiled_law", None)
     if not callable(offer):
         return None, f"the controller ({type(controller).__name__}) offers no compiled law"
@@ -638,9 +648,9 @@ def _compiled_law(controller: Any, loop: str, method: str, plant: PlantModel, de
         reasons.append("loop='python' was asked for")
     if method != "rk4":
         reasons.append(f"method {method!r} integrates step by step in Python")
-    if not plant.sensors.ideal:
-        reasons.append(f"the plant {plant.name!r} has sensors (noise, bias, sampling or latency) drawn per control "
-                       "step in Python")
+    if sensor_latency is None:
+        reasons.append(f"the plant {plant.name!r} has sensors that sample slower than the control period or lag by "
+                       "more than one period (drawn per control step in Python)")
     if delay.kind == "measured":
         reasons.append("delay 'measured' needs each control step's own CPU time")
     if events:
@@ -661,17 +671,17 @@ def _compiled_law(controller: Any, loop: str, method: str, plant: PlantModel, de
 
 
 def _block_runner(law: CompiledLaw, integ: _Integrator, lo: np.ndarray, hi: np.ndarray, per: int, delay: int,
-                  ground: bool = False) -> BlockRunner:
+                  ground: bool = False, latency: int | None = None) -> BlockRunner:
     """The compiled block of ``law`` on this plant (built, compiled or loaded) with its call buffer; ``ground``:
-    with the plant's ground terms (:class:`_Integrator`)."""
+    with the plant's ground terms (:class:`_Integrator`); ``latency``: with sensors (:func:`block_function`)."""
     n = lo.size
     if law.n_rotors != n:
         raise InputError(f"the controller's compiled law commands {law.n_rotors} rotors; the airframe has {n}")
     m = max(1, -(-_BLOCK // per))  # control periods per compiled call
-    f = block_function(law, integ.plant_step(ground), lo, hi, per, m, delay)
+    f = block_function(law, integ.plant_step(ground), lo, hi, per, m, delay, latency)
     params = np.zeros(0) if integ.params is None else np.asarray(integ.params, dtype=float)
     runner = BlockRunner(f, integ.nx, law.n_state, law.n_reference, n, law.n_diagnostics, per, m, params.size,
-                         delay_line_size(n, per, delay))
+                         delay_line_size(n, per, delay), sensor_slot_size(latency), latency is not None)
     runner.p[:params.size] = params
     return runner
 
@@ -691,6 +701,7 @@ class _BlockInputs:
     init: tuple[float, float] | None
     wind: np.ndarray
     dist: np.ndarray
+    noise: np.ndarray | None = None  # the sensors' rows of the block's control instants (None: true state)
 
     def call(self, runner: BlockRunner) -> tuple[int, float, float]:
         """Fill ``runner``'s buffers and call it: (return code, CPU and wall time per control step [s])."""
@@ -711,6 +722,9 @@ class _BlockInputs:
         runner.W[ks:] = self.wind[-1]
         runner.D[:ks] = self.dist
         runner.D[ks:] = self.dist[-1]
+        if runner.noise is not None and self.noise is not None:
+            runner.noise[:count] = self.noise
+            runner.noise[count:] = self.noise[-1]
         start, cpu = time.perf_counter(), time.thread_time()
         returned = runner()
         return returned, (time.thread_time() - cpu) / count, (time.perf_counter() - start) / count
@@ -719,12 +733,13 @@ class _BlockInputs:
 def _run_compiled(law: CompiledLaw, runners: Callable[[bool], BlockRunner], integ: _Integrator, states: np.ndarray,
                   inputs: np.ndarray, t: np.ndarray, wind_grid: np.ndarray, dist_grid: np.ndarray, per: int,
                   steps: int, delay: int, start_speeds: bool,
-                  bounds: tuple[float, float, GroundCheck | None], log: list[dict[str, Any]], bar: Any
-                  ) -> tuple[ExitStatus, str, int, np.ndarray]:
+                  bounds: tuple[float, float, GroundCheck | None], log: list[dict[str, Any]], bar: Any,
+                  noise: np.ndarray | None = None) -> tuple[ExitStatus, str, int, np.ndarray]:
     """The closed loop in compiled blocks (:mod:`mrctrl.closed_loop`), filling ``states``, ``inputs`` and
     ``log`` as the Python loop does (``delay``: plant steps between a control instant and its command reaching
-    the motors); returns (status, message ("" when completed), last kept index, the controller state after the
-    last executed control step)."""
+    the motors; ``noise``: the sensors' rows of every control instant, :meth:`mrctrl.plant.Sensors.noise_rows`);
+    returns (status, message ("" when completed), last kept index, the controller state after the last executed
+    control step)."""
     periods = -(-steps // per)  # control steps of the run (the last period may be cut short)
     first = runners(False)
     m = first.m
@@ -746,7 +761,7 @@ def _run_compiled(law: CompiledLaw, runners: Callable[[bool], BlockRunner], inte
 
         block = _BlockInputs(states[k0], line, c, instants[j:j + count], per * dt, rows[j:j + count],
                              (1.0, 1.0 if start_speeds else 0.0) if j == 0 else None, wind_grid[k0:k0 + ks],
-                             dist_grid[k0:k0 + ks])
+                             dist_grid[k0:k0 + ks], None if noise is None else noise[j:j + count])
         runner = runners(near)
         returned, solve, wall = block.call(runner)
         if integ.has_ground and returned == 0:
@@ -866,8 +881,10 @@ def simulate(
     :class:`~mrctrl.protocols.CompiledController`) followed by the plant steps under a zero-order hold, in
     one compiled call (:mod:`mrctrl.closed_loop`); InputError when that is not possible. ``"auto"``
     (default): compiled when possible, else the Python loop (``result.loop`` and ``result.loop_note`` say
-    which ran and why). The compiled loop needs: the ``rk4`` method, sensors that see the true state
-    (``SensorModel.ideal``: noise, bias, sampling and latency are drawn per control step in Python), no
+    which ran and why). The compiled loop needs: the ``rk4`` method, sensors that sample at least once per
+    control period and lag by at most one (:meth:`~mrctrl.plant.Sensors.compiled_offset`: the realistic
+    preset's 100 Hz, 10 ms; their noise and bias are drawn beforehand from the run's sensor stream, exactly as
+    the Python loop draws them, :meth:`~mrctrl.plant.Sensors.noise_rows`), no
     ``measured`` delay (it needs the CPU time of each step; a fixed delay is a delay line inside the
     block), no rotor failures (the failure and the controller switch of a
     :class:`~controllers.tracking.failover.FailoverController` run in Python), and a controller whose
@@ -949,16 +966,18 @@ def simulate(
     fail_at = [(k_f, ev.index) for k_f, ev in fail_events if ev.mode == "off"]  # speeds zeroed at once
     boundaries = sorted({k for k, _ in fail_events if 0 < k < steps})
     wall0 = time.perf_counter()
+    sensor_latency = sensors.compiled_offset(per, dt, steps)
+    latency = None if plant_model.sensors.ideal else sensor_latency
     law, loop_note = (None, "") if controller is None else _compiled_law(controller, loop, method, plant_model,
-                                                                          delay_model, events)
+                                                                          delay_model, events, sensor_latency)
     delay_steps = int(math.ceil(delay_model.seconds / dt - 1e-9)) if delay_model.kind == "fixed" else 0
     if law is not None:
         try:
-            built = {False: _block_runner(law, integ, lo, hi, per, delay_steps, False)}
+            built = {False: _block_runner(law, integ, lo, hi, per, delay_steps, False, latency)}
 
             def runners(ground: bool) -> BlockRunner:
                 if ground not in built:  # built when the vehicle first comes near the ground
-                    built[ground] = _block_runner(law, integ, lo, hi, per, delay_steps, True)
+                    built[ground] = _block_runner(law, integ, lo, hi, per, delay_steps, True, latency)
                 return built[ground]
         except Exception as exc:  # noqa: BLE001 - a law the code generator refuses: the Python loop, said
             law, loop_note = None, f"the compiled closed loop could not be built ({type(exc).__name__}: {exc})"
@@ -1072,9 +1091,10 @@ def simulate(
         states[0, :N_QUATERNION_STATES] = x
         if motors and speeds0 is not None:
             states[0, N_QUATERNION_STATES:] = speeds0
+        noise = None if latency is None else sensors.noise_rows(per, dt, -(-steps // per))  # the stream measure()
         why, text, last, c_end = _run_compiled(law, runners, integ, states, inputs, t, wind_grid, dist_grid, per,
                                                steps, delay_steps, motors and speeds0 is None,
-                                               (max_position, max_rate, ground_check), log, bar)
+                                               (max_position, max_rate, ground_check), log, bar, noise)
         if why is not ExitStatus.COMPLETED:
             status, message = why, text
         if law.store_state is not None and log:

@@ -20,7 +20,15 @@ from mrctrl import airframes
 from mrctrl.closed_loop import CompiledLaw, NotCompilable
 from mrctrl.codegen import compile_function
 from mrctrl.errors import InputError
-from mrctrl.plant import Dispersion, MotorDynamics, PlantModel, RotorAerodynamics, RotorFailureEvent, SensorModel
+from mrctrl.plant import (
+    Dispersion,
+    MotorDynamics,
+    PlantModel,
+    RotorAerodynamics,
+    RotorFailureEvent,
+    SensorModel,
+    get_plant,
+)
 from mrctrl.protocols import CompiledController
 from mrctrl.references import FigureEight, Hover
 from mrctrl.simulation import ExitStatus, simulate
@@ -189,7 +197,7 @@ def test_where_the_compiled_loop_does_not_apply_the_python_loop_runs_and_says_wh
     hover = Hover()
     x0 = hover.initial_state()
     cases = {
-        "sensors": dict(plant=PlantModel(name="noisy", sensors=SensorModel(position=0.01))),
+        "sensors": dict(plant=PlantModel(name="slow", sensors=SensorModel(position=0.01, rate=50.0))),
         "measured": dict(delay="measured"),
         "rotor failures": dict(failures=[RotorFailureEvent(2, 0.02)]),
         "'cvodes'": dict(method="cvodes"),
@@ -350,3 +358,69 @@ def test_metrics_json_says_which_loop_ran(tmp_path):
         paths = write_outputs(res, tmp_path / plant, plots=False)
         doc = read_document(paths["metrics"], "mrctrl-tracking-metrics", 1)
         assert doc["loop"] == loop and (doc["loop_note"] == "") == (loop == "compiled"), doc["loop_note"]
+
+
+# ---------------------------------------------------------------------------------------------------- sensors
+def _sensor_plant(**sensor_changes):
+    base = get_plant("realistic")
+    return dataclasses.replace(base, sensors=dataclasses.replace(base.sensors, **sensor_changes))
+
+
+@pytest.mark.parametrize(("kind", "name", "period", "changes"), [
+    ("lqr", "tangential", 0.01, {}),  # the realistic preset: 100 Hz sensors, 10 ms latency = one period
+    ("se3", "flat", 0.01, {}),
+    ("lqr", "tangential", 0.02, {}),  # a 50 Hz law: the sample lies inside the previous period
+    ("se3", "tangential", 0.01, {"rate": None, "latency": 0.0035}),  # 3.5 ms: 4 plant steps
+    ("lqr", "flat", 0.01, {"rate": None, "latency": 0.0}),  # noise and bias only
+])
+def test_sensors_noise_bias_and_latency_run_compiled_as_in_python(kind, name, period, changes):
+    """Sensors with noise, bias, sampling and a latency of at most one control period: the compiled block draws
+    nothing itself; the noise of every control instant comes from the run's sensor stream, drawn as the Python
+    loop draws it (Sensors.noise_rows), and the sensors' sample of `latency` steps ago is carried in the block.
+    The realistic preset's LQR and SE(3) runs compile, and agree with the Python loop."""
+    af = AIRFRAMES[name]
+    plant = _sensor_plant(**changes)
+    out = {}
+    for loop in ("python", "compiled"):
+        ctrl = CONTROLLERS[kind](af, REF, period=period)
+        out[loop] = simulate(af, 3.0, x0=REF.initial_state(), controller=ctrl, loop=loop, plant=plant, seed=7,
+                             wind=parse_wind_spec("dryden:moderate", 7))
+    _agree(out["python"], out["compiled"])
+    # the sensors were not the true state: a run without them differs
+    ideal = simulate(af, 3.0, x0=REF.initial_state(), controller=CONTROLLERS[kind](af, REF, period=period),
+                     plant=dataclasses.replace(plant, sensors=SensorModel()), seed=7,
+                     wind=parse_wind_spec("dryden:moderate", 7))
+    assert np.max(np.abs(ideal.states - out["compiled"].states)) > 1e-6
+
+
+@pytest.mark.parametrize(("changes", "why"), [({"rate": 50.0}, "sample slower"), ({"latency": 0.015}, "lag by")])
+def test_sensors_the_block_cannot_reproduce_run_in_python_and_say_why(changes, why):
+    af = AIRFRAMES["tangential"]
+    res = simulate(af, 0.5, x0=REF.initial_state(), controller=LQRController(af, REF), plant=_sensor_plant(**changes))
+    assert res.loop == "python" and why in res.loop_note
+    with pytest.raises(InputError, match=why):
+        simulate(af, 0.5, x0=REF.initial_state(), controller=LQRController(af, REF), plant=_sensor_plant(**changes),
+                 loop="compiled")
+
+
+def test_the_noise_rows_are_what_measure_adds():
+    """Sensors.noise_rows with measured_state gives Sensors.measure's measurement at every control instant (a
+    fresh stream each: the same seed), including the first instants whose sample is clamped to the first state."""
+    from mrctrl.closed_loop import measured_state
+    from mrctrl.plant import Sensors
+
+    model = _sensor_plant().sensors
+    rng = np.random.default_rng(0)
+    states = np.tile(REF.initial_state(), (301, 1)) + 0.01 * rng.standard_normal((301, 13))
+    states[:, 3:7] /= np.linalg.norm(states[:, 3:7], axis=1)[:, None]
+    a, b = Sensors(model, 11), Sensors(model, 11)
+    d = b.compiled_offset(10, 1e-3, 300)
+    assert d == 10
+    rows = b.noise_rows(10, 1e-3, 30)
+    for i in range(30):
+        k = 10 * i
+        expected = a.measure(states, k, 1e-3)
+        got = np.array(measured_state(states[max(k - d, 0)], rows[i])).ravel()
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(rows[0], rows[1])  # steps 0 and 10 both see the first state: one draw
+    assert not np.array_equal(rows[1], rows[2])

@@ -218,6 +218,7 @@ class CasadiDaqpBackend:
         self._native = self._native_available() if native else False
         self._portable: ca.Function | None = None
         self._embeddable: ca.Function | None = None
+        self._graphs: dict[bool, tuple[list[ca.MX], ca.MX]] = {}
         n = problem.n
         # The buffers read/write these arrays in place: never rebind them.
         self.wrench_in = np.zeros(6)
@@ -650,6 +651,30 @@ class CasadiDaqpBackend:
         """The allocation as one CasADi Function: (wrench[, previous]) -> out (see :attr:`function`); ``native``:
         with the compiled C solver where :attr:`native` (False: CasADi and DAQP only); ``embedded``: that solver
         as the placeholder of :func:`.native.native_placeholder`, for generated code (:attr:`embeddable_function`)."""
+        ex, n = self.problem.exact, self.problem.n
+        k, r = ex.k, ex.rank
+        name = "allocation" + ("_slew" if slew else "")
+        names = ["wrench", "previous"][: 1 + int(slew)]
+        if slew not in self._graphs:  # the CasADi/DAQP graph, built once (its QPs are most of the build time)
+            self._graphs[slew] = self._daqp_graph(slew)
+        args, out = self._graphs[slew]
+        if not (native and self._native):
+            return ca.Function(name, args, [out], names, ["out"])
+        # the compiled C allocation (.native) first; this Function's CasADi/DAQP path when it has no certified answer
+        from .native import native_function, native_placeholder
+
+        compiled = native_placeholder(n, k, r, slew) if embedded else native_function(n, k, r, slew)
+        portable = ca.Function(name + "_daqp", args, [out], names, ["out"])
+        nat = ca.MX.sym("native", n + 16)
+        take = ca.Function(name + "_native_take", [nat, *args], [nat[:n + 15]])
+        other = ca.Function(name + "_native_else", [nat, *args], [portable(*args)])
+        either = ca.Function.conditional(name + "_native_or_daqp", [other, take], other)
+        nat_value = compiled(*args, ca.DM(self._native_data()))
+        return ca.Function(name, args, [either(nat_value[n + 15], nat_value, *args)], names, ["out"])
+
+    def _daqp_graph(self, slew: bool) -> tuple[list[ca.MX], ca.MX]:
+        """(inputs, out) of the allocation by CasADi and DAQP alone (:meth:`build_function` without the native
+        solver)."""
         p, ex, n = self.problem, self.problem.exact, self.problem.n
         k, r = ex.k, ex.rank
         args = [ca.MX.sym("wrench", 6)] + ([ca.MX.sym("previous", n)] if slew else [])
@@ -685,21 +710,7 @@ class CasadiDaqpBackend:
             branch = ca.if_else(ok, ca.vertcat(x_s, 0, 0), ca.vertcat(seq[list(ex.working)], seq[n:]), True)
             xk, res = branch[:k], branch[k:]
         out = self._post(level0)(xk, res[0], res[1], w_s, lbx, ubx, args[0])
-        name = "allocation" + ("_slew" if slew else "")
-        names = ["wrench", "previous"][: len(args)]
-        if not (native and self._native):
-            return ca.Function(name, args, [out], names, ["out"])
-        # the compiled C allocation (.native) first; this Function's CasADi/DAQP path when it has no certified answer
-        from .native import native_function, native_placeholder
-
-        compiled = native_placeholder(n, k, r, slew) if embedded else native_function(n, k, r, slew)
-        portable = ca.Function(name + "_daqp", args, [out], names, ["out"])
-        nat = ca.MX.sym("native", n + 16)
-        take = ca.Function(name + "_native_take", [nat, *args], [nat[:n + 15]])
-        other = ca.Function(name + "_native_else", [nat, *args], [portable(*args)])
-        either = ca.Function.conditional(name + "_native_or_daqp", [other, take], other)
-        nat_value = compiled(*args, ca.DM(self._native_data()))
-        return ca.Function(name, args, [either(nat_value[n + 15], nat_value, *args)], names, ["out"])
+        return args, out
 
     def solve(self, wrench: np.ndarray, previous: np.ndarray | None) -> BackendSolution:
         """One buffered call (the allocator inlines the same steps on its hot path)."""
