@@ -12,6 +12,9 @@ same RK4 step Function in the observer; the allocator's own CasADi Function, ``Q
    status ``invalid_state``, the observer not updated;
 2. the observer (:class:`~controllers.observer.DisturbanceObserver`) updates its estimate from the previous
    measurement and the last command (:class:`SymbolicObserver`);
+   with a latency predictor (:mod:`controllers.latency`), the measurement predicted over the sensor latency
+   through the last two commands (:class:`SymbolicPredictor`; no computation delay, a latency of at most one
+   period);
 3. the controller's wrench law on the reference row of this instant (sampled in Python for the whole run);
 4. the allocation (:class:`SymbolicAllocator`): a non-finite wrench gives the allocator's safe command (the
    hover trim, clipped) with status ``allocation_failed`` (the Python allocator's ``invalid_input``); an answer
@@ -149,6 +152,104 @@ class SymbolicObserver:
         return new, ca.vertcat(new, x, t, 1.0)
 
 
+class SymbolicPredictor:
+    """:meth:`controllers.latency.LatencyPredictor.predict` and ``record`` as an expression, for what a compiled
+    loop runs: a sensor latency L with 0 < L <= one control period and no computation delay (D = 0; a configured
+    or measured D keeps the Python loop). Then the commands the prediction needs are the last two recorded (the
+    law's last command and :attr:`u2`), and its pieces are those the Python predictor computes: the rotor-speed
+    estimate advanced from the previous prediction's start through the zero-order-hold pieces of the commands
+    (:func:`controllers.latency.motor_response`), then RK4 over [t - L, t] in ``ceil(L / max_step)`` steps with
+    the last command. State (2 n + 3): the command before the last (n), the rotor-speed estimate (n), the time it
+    holds for, the last control instant, and whether the estimate exists.
+
+    Exact for a run whose measurements are all valid (an invalid one ends a simulated run: the plant state is then
+    not finite); the Python predictor also skips its rotor-speed update on an invalid step, which this does too,
+    but after one its next update spans two periods, which this does not reproduce."""
+
+    def __init__(self, predictor: Any, period: float, n: int) -> None:
+        from mrctrl.plant import plant_rk4_step
+
+        from .latency import MEASURED, LatencyPredictor
+
+        if not isinstance(predictor, LatencyPredictor):
+            raise NotCompilable(f"the latency predictor is a {type(predictor).__name__}, not a LatencyPredictor")
+        cfg = predictor.config
+        if cfg.computation_delay == MEASURED or float(cfg.computation_delay) != 0.0:
+            raise NotCompilable("the latency predictor compensates a computation delay (configured or measured): "
+                                "its command history runs in Python")
+        latency = float(cfg.sensor_latency)
+        if not 0.0 < latency <= float(period):
+            raise NotCompilable(f"the latency predictor's sensor latency {latency:g} s is not within one control "
+                                f"period ({period:g} s)")
+        if predictor._history or predictor._omega is not None:
+            raise NotCompilable("the latency predictor already holds commands (a compiled loop starts it fresh)")
+        self.predictor, self.n, self.latency = predictor, int(n), latency
+        self.motor = predictor.motor
+        self.substeps = max(1, int(math.ceil(latency / cfg.max_step - 1e-9)))
+        self.step = plant_rk4_step(self.n, None, motors=self.motor is not None, aerodynamics=False,
+                                   slew=self.motor is not None and self.motor.slew_limit is not None)
+        self.params = ca.DM(predictor._params)
+        self.size = 2 * self.n + 3
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(self.size)
+
+    def store(self, s: np.ndarray, last: np.ndarray | None) -> None:
+        """Write a state block back into the predictor: the last two commands and the rotor-speed estimate."""
+        from collections import deque
+
+        p, n = self.predictor, self.n
+        p._history = deque()
+        if last is not None:
+            p._history.append((float(s[2 * n + 1]), np.array(last, dtype=float)))
+        if s[2 * n + 2] > 0.5 and p.motor is not None:
+            p._omega, p._omega_time = np.array(s[n:2 * n], dtype=float), float(s[2 * n])
+
+    def _response(self, omega: Any, target: Any, h: Any) -> Any:
+        m = self.motor
+        tau = ca.if_else(target > omega, m.time_constant_up, m.time_constant_down)
+        out = target + (omega - target) * ca.exp(-h / tau)
+        if m.slew_limit is not None:
+            ramp = omega + ca.fmin(ca.fmax(out - omega, -m.slew_limit * h), m.slew_limit * h)
+            out = ca.if_else(ca.fabs(target - omega) / tau > m.slew_limit, ramp, out)
+        return out
+
+    def predict(self, t: Any, x: Any, d: Any, has_last: Any, last: Any, s: Any) -> tuple[Any, Any]:
+        """(the predicted 13-state, the next state block) for the valid measurement ``x`` at ``t`` with the
+        disturbance estimate ``d``, ``last`` the last command (valid when ``has_last``)."""
+        n = self.n
+        u2, omega, a_prev, t_prev, has_omega = s[0:n], s[n:2 * n], s[2 * n], s[2 * n + 1], s[2 * n + 2]
+        has = has_last > 0.5
+        a = t - self.latency
+        xs = x
+        omega_next = omega
+        if self.motor is not None:
+            # the first estimate: sqrt of the command in force at t - L; then the zero-order-hold pieces since the
+            # previous prediction's start: the command before the last until the last one's instant, then the last
+            seed = ca.sqrt(ca.fmax(last, 0))
+            inside = t_prev < a
+            h1 = ca.if_else(inside, t_prev - a_prev, a - a_prev)
+            first = self._response(omega, ca.sqrt(ca.fmax(u2, 0)), h1)
+            second = self._response(first, seed, a - t_prev)
+            advanced = ca.if_else(a > a_prev, ca.if_else(inside, second, first), omega)
+            omega_next = ca.if_else(has_omega > 0.5, advanced, seed)
+            xs = ca.vertcat(x, omega_next)
+        d_safe = ca.if_else(all_finite(d), d, ca.DM.zeros(6))
+        h = (t - a) / self.substeps
+        for _ in range(self.substeps):
+            xs = self.step(xs, last, ca.DM.zeros(3), d_safe, self.params, h)
+        out = xs[:N_QUATERNION_STATES]
+        predicted = ca.if_else(ca.logic_and(has, all_finite(out)), out, x)
+        s_next = ca.vertcat(last, ca.if_else(has, omega_next, omega), ca.if_else(has, a, a_prev), t,
+                            ca.if_else(has, 1.0, has_omega) if self.motor is not None else 0.0)
+        return predicted, s_next
+
+    def record(self, t: Any, last: Any, s: Any) -> Any:
+        """The state block after a step whose measurement was not used (no prediction): the command recorded only."""
+        n = self.n
+        return ca.vertcat(last, s[n:2 * n], s[2 * n], t, s[2 * n + 2])
+
+
 class SymbolicAllocator:
     """The loop-safe QP allocation (:class:`~controllers.common.LoopSafeAllocator`) as an expression around the
     allocator's own Function; see the module docstring for the statuses."""
@@ -227,9 +328,6 @@ def build_law(controller: Any, name: str, key: tuple[Any, ...], wrench_law: Call
             getattr(type(controller), "_step", None) is not getattr(base, "_step", None):
         raise NotCompilable(f"{type(controller).__name__}.step is not {base.__name__}.step (a subclass or an "
                             "instance replaced it): the compiled law would not compute what it computes")
-    if getattr(controller, "predictor", None) is not None:
-        raise NotCompilable("the latency predictor (controllers.latency) runs in Python: it keeps the history of "
-                            "the commands sent, with its own zero-order-hold intervals")
     allocation = SymbolicAllocator(controller.allocator)
     observer = controller.observer
     if observer is not None and not isinstance(observer, DisturbanceObserver):
@@ -239,13 +337,18 @@ def build_law(controller: Any, name: str, key: tuple[Any, ...], wrench_law: Call
                             "estimate that the compiled law does not carry")
     obs = None if observer is None else SymbolicObserver(observer, controller.period)
     n = allocation.n
+    predictor = getattr(controller, "predictor", None)
+    pred = None if predictor is None else SymbolicPredictor(predictor, controller.period, n)
     hover = np.asarray(controller.hover_command, dtype=float)
-    nc = n + 1 + (0 if obs is None else obs.size)
-    full_key = (name, key, n_reference, hover.tobytes(), _allocator_key(allocation), _observer_key(obs))
+    n_obs = 0 if obs is None else obs.size
+    nc = n + 1 + n_obs + (0 if pred is None else pred.size)
+    pred_key = () if pred is None else (pred.latency, pred.substeps, predictor.config.max_step, pred.motor,
+                                        pred.params.nonzeros().__repr__())
+    full_key = (name, key, n_reference, hover.tobytes(), _allocator_key(allocation), _observer_key(obs), pred_key)
     with _LAWS_LOCK:
         cached = _LAWS.get(full_key)
     if cached is None:
-        law = _law_function(name, allocation, obs, hover, nc, n_reference, wrench_law, valid_state)
+        law = _law_function(name, allocation, obs, hover, nc, n_reference, wrench_law, valid_state, pred)
         cached = (law, hashlib.sha256(law.serialize().encode()).hexdigest()[:24])
         with _LAWS_LOCK:
             if len(_LAWS) >= _LAWS_KEPT:
@@ -256,12 +359,15 @@ def build_law(controller: Any, name: str, key: tuple[Any, ...], wrench_law: Call
     last0 = controller._last_command
     c0 = np.concatenate([np.zeros(n) if last0 is None else np.asarray(last0, dtype=float),
                          [0.0 if last0 is None else 1.0],
-                         np.zeros(0) if obs is None else obs.initial_state()])
+                         np.zeros(0) if obs is None else obs.initial_state(),
+                         np.zeros(0) if pred is None else pred.initial_state()])
 
     def store(state: np.ndarray, command: np.ndarray) -> None:
         controller._last_command = np.array(state[0:n], dtype=float) if state[n] > 0.5 else None
         if obs is not None:
-            obs.store(state[n + 1:])
+            obs.store(state[n + 1:n + 1 + n_obs])
+        if pred is not None:
+            pred.store(state[n + 1 + n_obs:], controller._last_command)
 
     def patch(code: str, native: Callable[[str], str] = allocation.patch) -> str:
         return native(patch_daqp_codegen(code))
@@ -280,7 +386,7 @@ def _defining_class(controller: Any) -> type:
 
 def _law_function(name: str, allocation: SymbolicAllocator, obs: SymbolicObserver | None, hover: np.ndarray,
                   nc: int, n_reference: int, wrench_law: Callable[[Any, Any, Any, Any], Any],
-                  valid_state: Callable[[Any], Any]) -> ca.Function:
+                  valid_state: Callable[[Any], Any], pred: SymbolicPredictor | None = None) -> ca.Function:
     n = allocation.n
     # the SX part before the allocation: measurement check, observer, wrench law
     t, y = ca.SX.sym("t"), ca.SX.sym("y", N_QUATERNION_STATES)
@@ -288,14 +394,22 @@ def _law_function(name: str, allocation: SymbolicAllocator, obs: SymbolicObserve
     last, has_last = c[0:n], c[n]
     valid = valid_state(y)
     y_safe = ca.if_else(valid, y, ca.DM([0, 0, 0, 1.0] + [0.0] * 9))
+    n_obs = 0 if obs is None else obs.size
     if obs is None:
         d_hat, obs_next = ca.SX.zeros(6), ca.SX.zeros(0)
     else:
-        s = c[n + 1:]
+        s = c[n + 1:n + 1 + n_obs]
         d_hat, s_upd = obs.update(t, y_safe, has_last, last, s)
         obs_next = ca.if_else(valid, s_upd, s)
-    wrench = wrench_law(t, y_safe, d_hat, r)
-    pre = ca.Function(f"{name}_law_pre", [t, y, c, r], [wrench, valid, obs_next], {"cse": True})
+    y_law, pred_next = y_safe, ca.SX.zeros(0)
+    if pred is not None:  # the latency predictor: after the observer (which takes the measurement), before the law
+        sp = c[n + 1 + n_obs:]
+        x_pred, sp_upd = pred.predict(t, y_safe, d_hat, has_last, last, sp)
+        y_law = ca.if_else(valid, x_pred, y_safe)
+        pred_next = ca.if_else(valid, sp_upd, pred.record(t, last, sp))
+    wrench = wrench_law(t, y_law, d_hat, r)
+    pre = ca.Function(f"{name}_law_pre", [t, y, c, r], [wrench, valid, ca.vertcat(obs_next, pred_next)],
+                      {"cse": True})
 
     tm, ym, cm, rm = ca.MX.sym("t"), ca.MX.sym("y", N_QUATERNION_STATES), ca.MX.sym("c", nc), \
         ca.MX.sym("r", n_reference)

@@ -18,6 +18,11 @@ Model of the prediction
 Configuration (:class:`LatencyConfig`): L and D [s] are configured; ``computation_delay="measured"`` takes D as
 the controller's previous compute time (CPU time of its thread), which is what a ``delay = "measured"`` run
 applies. L = D = 0 switches the predictor off (the state passes through unchanged).
+
+Compiled closed loops (:mod:`controllers.compiled_loop`, :class:`~controllers.compiled_loop.SymbolicPredictor`)
+carry the same prediction inside the control law when D = 0 and 0 < L <= one control period (the realistic
+preset's 10 ms at 100 Hz): the commands it needs are then the last two, and the results agree with this class to
+rounding (tests/test_compiled_loop.py).
 """
 
 from __future__ import annotations

@@ -353,9 +353,11 @@ def test_metrics_json_says_which_loop_ran(tmp_path):
     from controllers.tracking import TrackingScenario, run_scenario, write_outputs
     from mrctrl.output import read_document
 
-    for plant, loop in (("ideal", "compiled"), ("realistic", "python")):
-        res = run_scenario(TrackingScenario(trajectory="hover", controller="lqr", duration=0.5, plant=plant))
-        paths = write_outputs(res, tmp_path / plant, plots=False)
+    for plant, delay, loop in (("ideal", "none", "compiled"), ("realistic", "none", "compiled"),
+                               ("realistic", "measured", "python")):
+        res = run_scenario(TrackingScenario(trajectory="hover", controller="lqr", duration=0.5, plant=plant,
+                                            delay=delay))
+        paths = write_outputs(res, tmp_path / f"{plant}-{delay}", plots=False)
         doc = read_document(paths["metrics"], "mrctrl-tracking-metrics", 1)
         assert doc["loop"] == loop and (doc["loop_note"] == "") == (loop == "compiled"), doc["loop_note"]
 
@@ -424,3 +426,47 @@ def test_the_noise_rows_are_what_measure_adds():
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(rows[0], rows[1])  # steps 0 and 10 both see the first state: one draw
     assert not np.array_equal(rows[1], rows[2])
+
+
+# ---------------------------------------------------------------------------------------------- latency predictor
+@pytest.mark.parametrize(("kind", "name", "latency"), [("lqr", "tangential", 0.01), ("se3", "flat", 0.01),
+                                                       ("lqr", "flat", 0.004), ("se3", "tangential", 0.0065)])
+def test_the_latency_predictor_runs_compiled_as_in_python(kind, name, latency):
+    """The predictor (controllers.latency) inside the compiled law: the rotor-speed estimate through the last two
+    commands and RK4 over the sensor latency, on the realistic plant (motor lag, aerodynamics, dispersion,
+    sensors): the campaigns' default for LQR and SE(3). Agrees with the Python loop; the controller's predictor
+    holds the same commands and rotor-speed estimate afterwards."""
+    from controllers.latency import LatencyConfig
+
+    af = AIRFRAMES[name]
+    out, ctrls = {}, {}
+    for loop in ("python", "compiled"):
+        ctrls[loop] = CONTROLLERS[kind](af, REF, latency=LatencyConfig(sensor_latency=latency))
+        out[loop] = simulate(af, 3.0, x0=REF.initial_state(), controller=ctrls[loop], loop=loop, plant="realistic",
+                             seed=9, wind=parse_wind_spec("dryden:moderate", 9))
+    _agree(out["python"], out["compiled"])
+    pa, pb = ctrls["python"].predictor, ctrls["compiled"].predictor
+    assert pa._history[-1][0] == pb._history[-1][0]
+    np.testing.assert_allclose(pb._history[-1][1], pa._history[-1][1], rtol=1e-9)
+    np.testing.assert_allclose(pb._omega, pa._omega, rtol=1e-9)
+    assert pb._omega_time == pytest.approx(pa._omega_time, abs=1e-12)
+    # without the predictor the runs differ: it was in the loop
+    plain = simulate(af, 3.0, x0=REF.initial_state(), controller=CONTROLLERS[kind](af, REF), plant="realistic",
+                     seed=9, wind=parse_wind_spec("dryden:moderate", 9))
+    assert np.max(np.abs(plain.states - out["compiled"].states)) > 1e-6
+
+
+@pytest.mark.parametrize(("config", "why"), [
+    ({"sensor_latency": 0.01, "computation_delay": 0.004}, "computation delay"),
+    ({"sensor_latency": 0.01, "computation_delay": "measured"}, "computation delay"),
+    ({"sensor_latency": 0.025}, "within one control period"),
+])
+def test_predictors_the_compiled_law_cannot_hold_keep_the_python_loop(config, why):
+    from controllers.latency import LatencyConfig
+
+    af = AIRFRAMES["tangential"]
+    ctrl = LQRController(af, REF, latency=LatencyConfig(**config))
+    with pytest.raises(NotCompilable, match=why):
+        ctrl.compiled_law()
+    res = simulate(af, 0.1, x0=REF.initial_state(), controller=ctrl)
+    assert res.loop == "python" and why in res.loop_note

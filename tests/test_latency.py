@@ -132,9 +132,12 @@ def test_measured_delay_uses_the_previous_compute_time():
     assert p.computation_delay == pytest.approx(0.0032)
 
 
-def test_controllers_with_a_predictor_run_in_python_and_scenarios_configure_it():
-    lqr = LQRController(HEXA, latency=LatencyConfig(0.01))
-    with pytest.raises(NotCompilable, match="latency predictor"):
+def test_controllers_with_a_predictor_compile_without_a_computation_delay_and_scenarios_configure_it():
+    """A sensor latency within one period compiles (tests/test_compiled_loop.py: the compiled predictor agrees
+    with this one); a computation delay keeps the Python loop."""
+    assert LQRController(HEXA, latency=LatencyConfig(0.01)).compiled_law() is not None
+    lqr = LQRController(HEXA, latency=LatencyConfig(0.01, 0.004))
+    with pytest.raises(NotCompilable, match="latency predictor compensates a computation delay"):
         lqr.compiled_law()
     assert LQRController(HEXA).predictor is None  # nothing configured: compiled as before
     sc = TrackingScenario(trajectory="hover", duration=1.0, plant="realistic", delay=0.004, controller="lqr")
