@@ -46,16 +46,23 @@ AIRFRAMES = {"flat": lambda: airframes.default(), "tangential": lambda: airframe
 CONTROLLERS = {"lqr": LQRController, "se3": GeometricController}
 
 
-def closed_run(af, kind: str, loop: str, duration: float):
-    """(whole simulate() time [s], result, controller) of one run of the scenario's settings."""
+def closed_run(af, kind: str, loop: str, duration: float, plant: str = "ideal"):
+    """(whole simulate() time [s], result, controller) of one run of the scenario's settings. On the ideal plant
+    the controller with its defaults; on another, the one ``run_scenario`` builds (latency compensation on) and
+    the scenario's plant, delay and ground, as ``run_scenario`` calls ``simulate``."""
     scenario = TrackingScenario(trajectory="figure8", controller=kind, duration=duration, gust="dryden:moderate",
-                                seed=1, airframe=af)
+                                seed=1, airframe=af, plant=plant)
     reference = scenario.reference()
-    ctrl = CONTROLLERS[kind](af, reference)
-    wind, ground = scenario.wind(), scenario.ground_height()
+    wind = scenario.wind()
+    if plant == "ideal":
+        ctrl = CONTROLLERS[kind](af, reference)
+        kwargs = {"ground": scenario.ground_height()}
+    else:
+        ctrl = scenario.build_controller(reference)
+        kwargs = {"plant": scenario.effective_plant(), "delay": scenario.delay, "ground": scenario.ground_model()}
     t0 = time.perf_counter()
     res = simulate(af, scenario.simulated_duration(), x0=reference.initial_state(), controller=ctrl, wind=wind,
-                   ground=ground, seed=1, loop=loop)
+                   seed=1, loop=loop, **kwargs)
     return time.perf_counter() - t0, res, ctrl
 
 
@@ -100,14 +107,17 @@ def main() -> None:
     p.add_argument("--airframes", default="flat,tangential,radial", help="comma-separated: flat, tangential, radial")
     p.add_argument("--duration", type=float, default=10.0, help="simulated time [s] per run")
     p.add_argument("--no-compile-time", action="store_true", help="skip the compile-time measurement")
+    p.add_argument("--plant", default="ideal", help="ideal (default) or realistic: the closed loops' plant (the "
+                                                     "open loop stays the ideal one, the issue's baseline)")
     args = p.parse_args()
     names = [a for a in args.airframes.split(",") if a]
     print(f"# closed-loop bench: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, load "
-          f"{os.getloadavg()[0]:.2f}; {args.duration:g} s figure-eight, dryden:moderate seed 1, {args.rounds} rounds")
+          f"{os.getloadavg()[0]:.2f}; {args.duration:g} s figure-eight, dryden:moderate seed 1, {args.rounds} rounds, "
+          f"{args.plant} plant")
     af0 = AIRFRAMES["flat"]()
     for name in names:  # build, compile and load everything once
         for kind in CONTROLLERS:
-            closed_run(AIRFRAMES[name](), kind, "compiled", 1.0)
+            closed_run(AIRFRAMES[name](), kind, "compiled", 1.0, args.plant)
     open_run(af0, args.duration)
 
     times: dict[tuple[str, str, str], list[float]] = {}
@@ -123,7 +133,7 @@ def main() -> None:
             for kind in CONTROLLERS:
                 results = {}
                 for loop in ("python", "compiled"):
-                    dt, res, _ = closed_run(af, kind, loop, args.duration)
+                    dt, res, _ = closed_run(af, kind, loop, args.duration, args.plant)
                     times.setdefault((name, kind, loop), []).append(dt)
                     loops.setdefault((name, kind, loop), []).append(res.wall_time)
                     results[loop] = res
