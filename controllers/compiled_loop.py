@@ -49,6 +49,7 @@ import math
 import os
 import re
 import threading
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -58,8 +59,10 @@ import numpy as np
 from mrctrl.closed_loop import CompiledLaw, NotCompilable
 from mrctrl.codegen import DEFAULT_FLAGS
 from mrctrl.conventions import N_QUATERNION_STATES, Q_RATES, Q_VEL
+from mrctrl.plant import plant_rk4_step
 
 from .common import ControlStatus, LoopSafeAllocator
+from .latency import MEASURED, LatencyPredictor
 from .observer import DisturbanceObserver
 
 STATUS_ORDER: tuple[ControlStatus, ...] = (ControlStatus.OK, ControlStatus.SATURATED,
@@ -167,10 +170,6 @@ class SymbolicPredictor:
     but after one its next update spans two periods, which this does not reproduce."""
 
     def __init__(self, predictor: Any, period: float, n: int) -> None:
-        from mrctrl.plant import plant_rk4_step
-
-        from .latency import MEASURED, LatencyPredictor
-
         if not isinstance(predictor, LatencyPredictor):
             raise NotCompilable(f"the latency predictor is a {type(predictor).__name__}, not a LatencyPredictor")
         cfg = predictor.config
@@ -195,15 +194,16 @@ class SymbolicPredictor:
         return np.zeros(self.size)
 
     def store(self, s: np.ndarray, last: np.ndarray | None) -> None:
-        """Write a state block back into the predictor: the last two commands and the rotor-speed estimate."""
-        from collections import deque
-
+        """Write a state block back into the predictor, so that its next Python prediction is the one the compiled
+        law would have made: the last command (at the last instant), the one before it (at the rotor-speed
+        estimate's time, where it is in force for that prediction) and the estimate."""
         p, n = self.predictor, self.n
         p._history = deque()
+        if s[2 * n + 2] > 0.5 and p.motor is not None:  # an estimate exists: two commands were recorded
+            p._omega, p._omega_time = np.array(s[n:2 * n], dtype=float), float(s[2 * n])
+            p._history.append((float(s[2 * n]), np.array(s[0:n], dtype=float)))
         if last is not None:
             p._history.append((float(s[2 * n + 1]), np.array(last, dtype=float)))
-        if s[2 * n + 2] > 0.5 and p.motor is not None:
-            p._omega, p._omega_time = np.array(s[n:2 * n], dtype=float), float(s[2 * n])
 
     def _response(self, omega: Any, target: Any, h: Any) -> Any:
         m = self.motor
@@ -343,7 +343,7 @@ def build_law(controller: Any, name: str, key: tuple[Any, ...], wrench_law: Call
     n_obs = 0 if obs is None else obs.size
     nc = n + 1 + n_obs + (0 if pred is None else pred.size)
     pred_key = () if pred is None else (pred.latency, pred.substeps, predictor.config.max_step, pred.motor,
-                                        pred.params.nonzeros().__repr__())
+                                        tuple(pred.params.nonzeros()))
     full_key = (name, key, n_reference, hover.tobytes(), _allocator_key(allocation), _observer_key(obs), pred_key)
     with _LAWS_LOCK:
         cached = _LAWS.get(full_key)

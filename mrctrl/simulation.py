@@ -966,7 +966,7 @@ def simulate(
     fail_at = [(k_f, ev.index) for k_f, ev in fail_events if ev.mode == "off"]  # speeds zeroed at once
     boundaries = sorted({k for k, _ in fail_events if 0 < k < steps})
     wall0 = time.perf_counter()
-    sensor_latency = sensors.compiled_offset(per, dt, steps)
+    sensor_latency = sensors.compiled_offset(per, dt, steps) if controller is not None else None
     latency = None if plant_model.sensors.ideal else sensor_latency
     law, loop_note = (None, "") if controller is None else _compiled_law(controller, loop, method, plant_model,
                                                                           delay_model, events, sensor_latency)

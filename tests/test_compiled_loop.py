@@ -450,6 +450,10 @@ def test_the_latency_predictor_runs_compiled_as_in_python(kind, name, latency):
     np.testing.assert_allclose(pb._history[-1][1], pa._history[-1][1], rtol=1e-9)
     np.testing.assert_allclose(pb._omega, pa._omega, rtol=1e-9)
     assert pb._omega_time == pytest.approx(pa._omega_time, abs=1e-12)
+    # the written-back predictor predicts the next step as the Python one does
+    t_next, x = 3.0, out["python"].states[-1]
+    d = ctrls["python"].observer.estimate
+    np.testing.assert_allclose(pb.predict(t_next, x, d), pa.predict(t_next, x, d), rtol=1e-9, atol=1e-12)
     # without the predictor the runs differ: it was in the loop
     plain = simulate(af, 3.0, x0=REF.initial_state(), controller=CONTROLLERS[kind](af, REF), plant="realistic",
                      seed=9, wind=parse_wind_spec("dryden:moderate", 9))
