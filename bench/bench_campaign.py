@@ -4,8 +4,9 @@ In one session, alternating 1 / 2 / 1 / 2 workers (paired ratios), each on a war
 warmed up and primed by a small campaign before the clock starts):
 
 * throughput: a campaign of real runs (figure-eight under moderate Dryden, MPC / LQR / SE(3) on the flat and
-  the 20 deg tangential Hexa X, ``--duration`` s each, default 4 s as in the issue's example spec) in runs per
-  minute, and the ratio 2 workers / 1 worker (target >= 1.7 on 2 cores);
+  the 20 deg tangential Hexa X, ``--duration`` s each, default 4 s as in the issue's example spec; ``--plant
+  realistic`` for the realistic plant) in runs per minute, and the ratio 2 workers / 1 worker (target >= 1.7 on
+  2 cores);
 * overhead: a campaign of trivially short runs (hover, SE(3), 10 ms simulated: the run itself is a few ms)
   on 2 workers; overhead per run = (wall time x workers - sum of the runs' own wall times) / runs, which is
   what the campaign machinery (scheduling, result transfer, the fsynced per-run file, the table) adds to
@@ -56,10 +57,11 @@ def _spec(folder: Path, name: str, text: str) -> Path:
     return path
 
 
-def throughput_spec(duration: float, seeds: int) -> str:
+def throughput_spec(duration: float, seeds: int, plant: str = "ideal") -> str:
     return f"""
 duration = {duration}
 seeds = {seeds}
+plants = ["{plant}"]
 trajectories = ["figure8"]
 gusts = ["dryden:moderate"]
 controllers = ["mpc", "lqr", "se3"]
@@ -105,12 +107,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=4, help="seeds of the throughput campaign (x 6 runs; default 4)")
     ap.add_argument("--repeats", type=int, default=2, help="1/2-worker pairs (default 2)")
     ap.add_argument("--trivial", type=int, default=200, help="runs of the overhead campaign (default 200)")
+    ap.add_argument("--plant", default="ideal", help="the throughput campaign's plant: ideal (default) or realistic "
+                                                     "(issue 22: runs per minute per worker of a realistic spec)")
     ap.add_argument("--wait-quiet", type=float, default=0.0, metavar="S",
                     help="wait up to S s for an idle machine before each 1/2-worker pair (default 0)")
     a = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
-    warm = _spec(tmp, "warm", throughput_spec(0.2, 1))
-    spec = _spec(tmp, "throughput", throughput_spec(a.duration, a.seeds))
+    warm = _spec(tmp, "warm", throughput_spec(0.2, 1, a.plant))
+    spec = _spec(tmp, "throughput", throughput_spec(a.duration, a.seeds, a.plant))
     trivial = _spec(tmp, "trivial", TRIVIAL.format(n=a.trivial))
     results: dict[int, list[dict]] = {1: [], 2: []}
     overhead = []
