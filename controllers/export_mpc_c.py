@@ -89,6 +89,7 @@ from mrctrl.conventions import N_EULER_STATES, N_QUATERNION_STATES
 from mrctrl.errors import InputError
 from mrctrl.model import build_model
 from mrctrl.output import write_bytes
+from mrctrl.private_hpipm import hpipm_library
 from mrctrl.references import has_symbolic_form, reference_states
 from mrctrl.results import json_safe
 
@@ -228,8 +229,9 @@ _OPTIONS = re.compile(r"d_ocp_qp_ipm_arg_set_default\(\(enum hpipm_mode\) (\d+),
 def hpipm_workspace_bytes(code: str, structure: dict[str, Any]) -> tuple[int, list[list[int]]]:
     """The static workspace the patched generated code needs [bytes], with HPIPM's five block sizes of each QP
     attempt: HPIPM's ``*_memsize`` functions of the CasADi wheel's library, called through ctypes with the OCP
-    dimensions and the options the generated code sets (every QP call of ``code``)."""
-    lib = ctypes.CDLL(str(_casadi_root() / "libhpipm.so"))
+    dimensions and the options the generated code sets (every QP call of ``code``). Through the private copy of
+    :mod:`mrctrl.private_hpipm` (the same code), so that another HPIPM loaded in the process is not called."""
+    lib = hpipm_library()
     for name in ("d_ocp_qp_dim_strsize", "d_ocp_qp_dim_memsize", "d_ocp_qp_memsize", "d_ocp_qp_sol_memsize",
                  "d_ocp_qp_ipm_arg_memsize", "d_ocp_qp_ipm_ws_memsize"):
         getattr(lib, name).restype = ctypes.c_size_t

@@ -51,6 +51,7 @@ import sys
 import tempfile
 import threading
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -107,6 +108,25 @@ def hpipm_link_flags() -> tuple[str, ...]:
         return (f"-L{root}", f"-Wl,-rpath,{root}", *(f"-l{n}" for n in LIBRARIES))
     return ("-include", str(folder / "rename.h"), f"-L{folder}", f"-Wl,-rpath,{folder}",
             *(f"-l{PREFIX}{n}" for n in LIBRARIES))
+
+
+class _Prefixed:
+    """A loaded library whose functions are looked up under :data:`PREFIX` + the name asked for."""
+
+    def __init__(self, lib: ctypes.CDLL, prefix: str) -> None:
+        self._lib, self._prefix = lib, prefix
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._lib, self._prefix + name)
+
+
+def hpipm_library() -> Any:
+    """HPIPM loaded for calls from Python through ctypes (its functions by their own names, e.g.
+    ``hpipm_library().d_ocp_qp_memsize``): the private copy when there is one, else CasADi's ``libhpipm.so``."""
+    folder = private_hpipm_folder()
+    if folder is None:
+        return ctypes.CDLL(str(casadi_library_dir() / "libhpipm.so"))
+    return _Prefixed(ctypes.CDLL(str(folder / f"lib{PREFIX}hpipm.so")), PREFIX)
 
 
 def use_private_hpipm_plugin() -> None:

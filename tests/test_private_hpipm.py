@@ -147,3 +147,37 @@ def test_a_second_builder_uses_the_folder_the_first_one_published(monkeypatch, t
     assert private_hpipm._private_folder([]) == first
     assert calls == [first, first]
     assert [p.name for p in tmp_path.iterdir()] == [first.name]
+
+
+MEMSIZE = r"""
+import ctypes, sys
+for path in sys.argv[2:]:
+    ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+from mrctrl import private_hpipm
+lib = private_hpipm.hpipm_library() if sys.argv[1] == "private" else \
+    ctypes.CDLL(str(private_hpipm.casadi_library_dir() / "libhpipm.so"))
+for name in ("d_ocp_qp_dim_strsize", "d_ocp_qp_dim_memsize", "d_ocp_qp_memsize", "d_ocp_qp_sol_memsize"):
+    getattr(lib, name).restype = ctypes.c_size_t
+N = 20
+ints = ctypes.c_int * (N + 1)
+nx, nu, zeros = ints(*[12] * (N + 1)), ints(*([6] * N + [0])), ints(*[0] * (N + 1))
+dim = ctypes.create_string_buffer(int(lib.d_ocp_qp_dim_strsize()))
+mem = ctypes.create_string_buffer(int(lib.d_ocp_qp_dim_memsize(N)))
+lib.d_ocp_qp_dim_create(N, dim, mem)
+lib.d_ocp_qp_dim_set_all(nx, nu, nx, nu, zeros, zeros, dim)
+print(int(lib.d_ocp_qp_memsize(dim)), int(lib.d_ocp_qp_sol_memsize(dim)))
+"""
+
+
+def test_the_exporters_hpipm_calls_from_python_take_the_private_copy(foreign):
+    """controllers.export_mpc_c sizes HPIPM's workspace by calling HPIPM through ctypes: through hpipm_library
+    (the private copy) a foreign HPIPM / BLASFEO loaded first is not reached; CasADi's own library is (its calls
+    into BLASFEO resolve to the foreign one), so the check can fail."""
+    def run(which, preload):
+        return subprocess.run([sys.executable, "-c", MEMSIZE, which, *preload], capture_output=True, text=True,
+                              timeout=300)
+
+    alone, private, plain = run("private", []), run("private", foreign), run("casadi", foreign)
+    assert alone.returncode == 0 and alone.stdout.split() and private.returncode == 0, private.stderr[-1000:]
+    assert private.stdout == alone.stdout
+    assert plain.returncode == FOREIGN_EXIT, (plain.returncode, plain.stdout, plain.stderr[-500:])
