@@ -191,6 +191,7 @@ class SymbolicPredictor:
         self.size = 2 * self.n + 3
 
     def initial_state(self) -> np.ndarray:
+        """The law's state block of a fresh predictor (no command recorded, no rotor-speed estimate)."""
         return np.zeros(self.size)
 
     def store(self, s: np.ndarray, last: np.ndarray | None) -> None:

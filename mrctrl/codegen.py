@@ -179,21 +179,23 @@ GENERATED_SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* 
 """The parameter list of every Function body in CasADi 3.8's generated C (``static int casadi_fN...``)."""
 
 
-def replace_generated_body(source: str, name: str, body: str, prelude: str = "") -> str:
+def replace_generated_body(source: str, name: str, body: str, prelude: str = "", owner: str = "") -> str:
     """Replace the generated body of the Function ``name`` (a placeholder: its C is written by hand) in CasADi's
     generated C ``source`` by ``body`` (statements using ``arg``, ``res``, ``iw``, ``w``, ``mem``), with ``prelude``
     (the C it calls) inserted before it. Leaves code that does not mention ``name`` as it is; refuses code of
-    another form, or with the placeholder twice (RuntimeError)."""
-    tag = f"/* {name}:("
-    if tag not in source:
+    another form, or with the placeholder twice (RuntimeError naming ``owner``, the patch that asked)."""
+    if name not in source:
         return source
+    tag = f"/* {name}:("
     mark = source.find(tag)
     start = source.find("static int casadi_f", mark)
     brace = source.find(GENERATED_SIGNATURE, start)
     end = source.find("\n}\n", brace)
-    if start < 0 or brace < 0 or end < 0 or source.find("\n", mark) + 1 != start or source.count(tag) != 1:
+    if mark < 0 or start < 0 or brace < 0 or end < 0 or source.find("\n", mark) + 1 != start \
+            or source.count(tag) != 1:
         raise RuntimeError(f"CasADi {ca.__version__}'s generated code of {name} does not have the expected form "
-                           "(one placeholder body); mrctrl.codegen.replace_generated_body knows CasADi 3.8")
+                           f"(one placeholder body); {owner or 'mrctrl.codegen.replace_generated_body'} knows "
+                           "CasADi 3.8")
     head = source[start:brace + len(GENERATED_SIGNATURE)]
     return source[:mark] + prelude + "\n" + source[mark:start] + head + body + source[end:]
 

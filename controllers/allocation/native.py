@@ -108,11 +108,11 @@ def patch_native(code: str, n: int, k: int, r: int, slew: bool) -> str:
     the native solver (``native.c`` inserted before it, its size macros undefined after it). Code without the
     placeholder is returned as it is; RuntimeError if the source file is missing or the code has another form."""
     name = native_name(n, k, r, slew)
-    if f"/* {name}:(" not in code:
+    if name not in code:
         return code
     prelude = (_defines(n, k, r, slew) + native_source() + "\n#undef N\n#undef K\n#undef R\n#undef SLEW\n")
     body = "\n  (void) iw; (void) w; (void) mem;\n  " + _call(slew)
-    return replace_generated_body(code, name, body, prelude)
+    return replace_generated_body(code, name, body, prelude, "patch_native")
 
 
 @lru_cache(maxsize=64)

@@ -200,4 +200,4 @@ def patch_lq(source: str, c_code: str) -> str:
     ``c_code`` (:func:`lq_source`), inserted before it. Leaves code that does not mention the placeholder as it
     is; refuses code of another form (RuntimeError)."""
     body = "\n  (void) iw; (void) w; (void) mem;\n  return mrctrl_lq_riccati(arg, res);"
-    return replace_generated_body(source, LQ_FUNCTION_NAME, body, c_code)
+    return replace_generated_body(source, LQ_FUNCTION_NAME, body, c_code, "patch_lq")
