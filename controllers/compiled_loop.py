@@ -241,9 +241,8 @@ class SymbolicPredictor:
             xs = self.step(xs, last, ca.DM.zeros(3), d_safe, self.params, h)
         out = xs[:N_QUATERNION_STATES]
         predicted = ca.if_else(ca.logic_and(has, all_finite(out)), out, x)
-        s_next = ca.vertcat(last, ca.if_else(has, omega_next, omega), ca.if_else(has, a, a_prev), t,
-                            ca.if_else(has, 1.0, has_omega) if self.motor is not None else 0.0)
-        return predicted, s_next
+        predicted_state = ca.vertcat(last, omega_next, a, t, 1.0 if self.motor is not None else 0.0)
+        return predicted, ca.if_else(has, predicted_state, self.record(t, last, s))
 
     def record(self, t: Any, last: Any, s: Any) -> Any:
         """The state block after a step whose measurement was not used (no prediction): the command recorded only."""
