@@ -474,3 +474,20 @@ def test_predictors_the_compiled_law_cannot_hold_keep_the_python_loop(config, wh
         ctrl.compiled_law()
     res = simulate(af, 0.1, x0=REF.initial_state(), controller=ctrl)
     assert res.loop == "python" and why in res.loop_note
+
+
+@pytest.mark.parametrize("name", ["heavy_octo", "radial20", "micro_quad"])
+def test_realistic_scenarios_of_the_zoo_compile_where_they_can(name):
+    """run_scenario's own controllers (airframe-derived defaults, latency compensation) on the realistic plant:
+    the 8 kg octorotor and the paper's radial 20 deg hexarotor compile and agree with the Python loop; the 30 g
+    quadrotor's observer predicts with its 72 ms motors, which the compiled law does not carry: Python, said."""
+    af = {"heavy_octo": airframes.heavy_octo(), "radial20": airframes.default(tilt_deg=20),
+          "micro_quad": airframes.micro_quad()}[name]
+    for kind in CONTROLLERS:
+        sc = TrackingScenario(trajectory="hover", controller=kind, duration=2.0, plant="realistic",
+                              gust="dryden:moderate", seed=2, airframe=af)
+        a, b = run_scenario(sc, loop="python").simulation, run_scenario(sc).simulation
+        if name == "micro_quad":
+            assert b.loop == "python" and "observer's motor model" in b.loop_note
+        else:
+            _agree(a, b)
