@@ -251,7 +251,7 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
     call_time = float(np.median([r.solver_time for r in results]))
     observer_time = float(np.median(observer_times))
     ins = [backend.scalars_in, backend.x0_in, backend.dist_in, backend.wind_in, backend.u_prev_in,
-           backend.plan_X_in, backend.plan_U_in]
+           backend.plan_X_in, backend.plan_U_in, backend.configuration_in]
     data_fn = compile_function(ca.Function("bench_step_data", pieces["inputs"],
                                            pieces["linearisation_args"] + pieces["qp_args"]))
     data = [np.array(v, dtype=float).ravel(order="F") for v in data_fn(*ins)]
@@ -274,11 +274,12 @@ def breakdown(horizon: int, repeats: int = 400) -> str:
     lin = compile_function(pieces["linearisation"])
     qp = compile_function(pieces["qp"], hpipm_flags(), backend.codegen_patch)  # patched as in the step
     lq = compile_function(pieces["lq"], hpipm_flags(), backend.codegen_patch)  # riccati.c, as in the step
-    lq_data = [np.array(v, dtype=float).ravel(order="F") for v in ca.Function(
-        "bench_lq_data", pieces["inputs"], pieces["lq_args"])(*ins)] + [np.zeros(pieces["lq"].nnz_in(7)),
-                                                                         np.array([backend.active_set_iterations])]
-    lin_time = buffered(lin, data[:4])
-    qp_time = buffered(qp, data[4:])
+    lq_values = [np.array(v, dtype=float).ravel(order="F") for v in ca.Function(
+        "bench_lq_data", pieces["inputs"], pieces["lq_args"])(*ins)]  # A, B, c, q, r, lo, hi, P
+    lq_data = lq_values[:7] + [np.zeros(pieces["lq"].nnz_in(7)), np.array([backend.active_set_iterations])] + \
+        lq_values[7:]
+    lin_time = buffered(lin, data[:5])
+    qp_time = buffered(qp, data[5:])
     lq_time = buffered(lq, lq_data)
     sources = collections.Counter(r.raw_status.split(":")[0] for r in results)
     rows = [("whole step (NMPC.step)", step_time), ("observer update (Python + compiled RK4)", observer_time),

@@ -69,7 +69,7 @@ def _problem(N: int, motor_model: bool) -> tuple[Any, list[np.ndarray]]:
     As = np.hstack([A * (1 + 0.01 * rng.standard_normal(A.shape)) for _ in range(N)])  # zeros stay zeros
     args = [As, np.hstack([B] * N), 1e-3 * rng.standard_normal((nx, N)), 1e-2 * rng.standard_normal((nx, N)),
             1e-2 * rng.standard_normal((nw, N)), -np.ones((nw, N)), np.ones((nw, N)), np.zeros((nw, N)),
-            np.array([6.0])]
+            np.array([6.0]), ocp.P]
     return ocp, args
 
 
@@ -78,8 +78,8 @@ def bench_riccati(ocp: Any, args: list[np.ndarray], rounds: int) -> dict[str, An
     a_pat, b_pat = ocp.jacobian_pattern
     handles = {}
     for name, patterns in (("dense", {}), ("pattern", {"a_pattern": a_pat, "b_pattern": b_pat})):
-        src = lq_source(N, ocp.Q, ocp.R, ocp.P, 6, interior_point=30, **patterns)
-        f = compile_function(lq_function(N, ocp.Q, ocp.R, ocp.P, 6, placeholder=True),
+        src = lq_source(N, ocp.Q, ocp.R, 6, interior_point=30, **patterns)
+        f = compile_function(lq_function(N, ocp.Q, ocp.R, 6, placeholder=True),
                              patch=lambda s, src=src: patch_lq(s, src))
         handles[name] = _buffered(f, args, 5)
     best = {name: np.inf for name in handles}

@@ -332,9 +332,9 @@ def observer_function(airframe: Airframe, substeps: int, name: str, rotor_aerody
 
 
 def _rti_function(backend: StructuredRTI, reference: Any, name: str) -> tuple[ca.Function, dict[str, Any]]:
-    """The NMPC's step Function renamed ``name``, always with the nine inputs (scalars, x_measured,
-    disturbance, wind, u_previous, plan_X, plan_U, refs, acc; the last two unused with a built-in
-    reference), and the OCP structure of its QP."""
+    """The NMPC's step Function renamed ``name``, always with the ten inputs (scalars, x_measured,
+    disturbance, wind, u_previous, plan_X, plan_U, configuration, refs, acc; the last two unused with a
+    built-in reference), and the OCP structure of its QP."""
     f = backend.build_function(reference)
     structure = dict(backend.structure)
     N = backend.N
@@ -805,6 +805,7 @@ def export_mpc_c(mpc: NMPC, out_dir: str | os.PathLike[str], *, prefix: str = "m
         "iteration_limit": cfg.iteration_limit, "sqp_tolerance": _c_number(cfg.tolerance),
         "certificate_tolerance": _c_number(backend.certificate_tolerance),
         "u_min": _c_array(lower), "u_max": _c_array(upper), "hover_command": _c_array(hover_command),
+        "configuration": _c_array(backend.configuration_in), "n_configuration": str(backend.configuration_in.size),
         "wind": _c_array(mpc.wind), "hover_n": _c_array(hover_n), "lower_n": _c_array(ocp.bounds.u_lower),
         "upper_n": _c_array(ocp.bounds.u_upper), "mass": _c_number(obs["mass"]),
         "tau_force": _c_number(obs["tau_force"]), "tau_torque": _c_number(obs["tau_torque"]),

@@ -183,6 +183,9 @@ const double ${PREFIX}_WIND[3] = {$wind};
 static const double HOVER_N[NU] = {$hover_n};  /* the hover trim / omega_max^2 */
 static const double LOWER_N[NU] = {$lower_n};  /* the MPC's input bounds / omega_max^2 (idle speed) */
 static const double UPPER_N[NU] = {$upper_n};
+/* the step's configuration (controllers.mpc.step.StepConfiguration: working rotors, QP bounds, terminal weight,
+   targets), that of the exported NMPC's airframe */
+static const casadi_real CONFIGURATION[$n_configuration] = {$configuration};
 
 /* the disturbance observer (controllers.observer.DisturbanceObserver) */
 #define OBSERVER $observer
@@ -404,7 +407,7 @@ static ${prefix}_status solve(double t, const double *state, const double *refer
     for (i = 0; i < NM; ++i) in_x[NQ + i] = s_motor_now[i];  /* the compiled step takes it after the state */
     for (i = 0; i < 3; ++i) in_wind[i] = ${PREFIX}_WIND[i];
     s_arg[0] = in_sc; s_arg[1] = in_x; s_arg[2] = in_d; s_arg[3] = in_wind; s_arg[4] = in_uprev;
-    s_arg[5] = in_X; s_arg[6] = in_U; s_arg[7] = in_refs; s_arg[8] = in_acc;
+    s_arg[5] = in_X; s_arg[6] = in_U; s_arg[7] = CONFIGURATION; s_arg[8] = in_refs; s_arg[9] = in_acc;
     s_res[0] = out_X; s_res[1] = out_U; s_res[2] = out_info;
     s_arena_exhausted = 0;
     for (it = 0; it < ITERATION_LIMIT; ++it) {

@@ -146,12 +146,16 @@ class TargetGenerator:
         """Blend the trim attitude in from level over ``duration`` [s] from ``t0`` [s] (:meth:`TrimBlend.start`)."""
         self.trim.start(t0, duration)
 
-    def __call__(self, refs: Any, acc: Any, disturbance: Any) -> tuple[Any, Any]:
+    def __call__(self, refs: Any, acc: Any, disturbance: Any, parameters: Any = None) -> tuple[Any, Any]:
         """refs (M, 12) Euler reference states, acc (M, 3) reference accelerations (E) [m/s^2], disturbance (6,).
 
         Returns (target states (M, 12), target inputs (M - 1, n); (1, n) when M = 1). CasADi matrices
         (refs (M, 12), acc (M, 3), disturbance (6, 1)) give the same formulas as expressions
-        (:mod:`mrctrl.arrays`), for the compiled NMPC step."""
+        (:mod:`mrctrl.arrays`), for the compiled NMPC step; with ``parameters`` (a CasADi vector laid out as
+        :meth:`parameter_vector`) the numbers that a rotor loss changes are read from it instead of this
+        generator's own (:meth:`parametric_targets`)."""
+        if parameters is not None:
+            return self.parametric_targets(refs, acc, disturbance, parameters)
         out, wrench = self.wrench_targets(refs, acc, disturbance)
         w = wrench[:-1, :] if refs.shape[0] > 1 else wrench
         if is_symbolic(w):
@@ -159,6 +163,86 @@ class TargetGenerator:
             lo, hi = (ca.repmat(ca.DM(b).T, rows, 1) for b in (self._lo, self._hi))
             return out, clip(CASADI, ca.mtimes(w, ca.DM(self._alloc.T)), lo, hi)
         return out, np.clip(w @ self._alloc.T, self._lo, self._hi)
+
+    # ------------------------------------------------------------------ the parametric form
+    @property
+    def parameter_size(self) -> int:
+        """The length of :meth:`parameter_vector`: 8 n + 15 for n rotors."""
+        return 8 * self.airframe.n_rotors + 15
+
+    def parameter_vector(self) -> np.ndarray:
+        """The numbers of these targets that a rotor loss changes, as one vector (the configuration of a
+        compiled step, :meth:`parametric_targets`): the allocation (n, 6) column by column, the input bounds
+        (n, n), the trim rotation (3, 3) column by column (the identity when level), the force axis in B (3),
+        then 1 when the trim is tilted, 1 when the vehicle is full pose, and the lateral limit [N] (0: none; every
+        entry finite, so that a C export can hold it)."""
+        rotation = np.eye(3) if self.trim_rotation is None else np.asarray(self.trim_rotation, dtype=float)
+        limit = self.lateral_limit if math.isfinite(self.lateral_limit) else 0.0
+        flags = [float(self.trim_rotation is not None), float(self.full_pose), limit]
+        return np.concatenate([self._alloc.ravel(order="F"), self._lo, self._hi, rotation.ravel(order="F"),
+                               self.thrust_axis, flags])
+
+    def serves(self, other: TargetGenerator) -> str:
+        """Why the parametric targets built by this generator cannot take ``other``'s :meth:`parameter_vector`
+        ('' when they can): another rotor count, mass or tilt limit, or a full-pose vehicle (or a lateral relief)
+        where this one built the thrust-vectoring form alone. A rotor loss never makes a vehicle full pose."""
+        if other.airframe.n_rotors != self.airframe.n_rotors:
+            return f"{other.airframe.n_rotors} rotors, not {self.airframe.n_rotors}"
+        if other.airframe.mass != self.airframe.mass or other._max_tilt != self._max_tilt or other._dt != self._dt:
+            return "another mass, tilt limit or sample time"
+        if other.full_pose and not self.full_pose:
+            return "a full-pose vehicle, and these targets have the thrust-vectoring form only"
+        if other.full_pose and math.isfinite(other.lateral_limit) and math.isinf(self.lateral_limit):
+            return "a lateral relief, and these targets have none"
+        return ""
+
+    def parametric_targets(self, refs: Any, acc: Any, disturbance: Any, parameters: Any) -> tuple[Any, Any]:
+        """:meth:`__call__` in CasADi with the numbers of :meth:`parameter_vector` read from ``parameters``, so
+        that one compiled step serves the vehicle and every set of its failed rotors. The forms built are those
+        this generator needs and those a loss may bring (:meth:`serves`): the thrust-vectoring form always (with
+        the trim rotation composed when the flag says tilted), the full-pose form (with its relief when the
+        limit is positive) when this vehicle is full pose; the flags select among them, exactly and evaluating
+        only the selected form (short-circuit ``if_else``), so the vehicle's own targets are those of the
+        constant form."""
+        n = self.airframe.n_rotors
+        p = parameters
+        alloc = ca.reshape(p[0:6 * n], n, 6)
+        lo, hi = p[6 * n:7 * n], p[7 * n:8 * n]
+        rotation = ca.reshape(p[8 * n:8 * n + 9], 3, 3)
+        axis = p[8 * n + 9:8 * n + 12]
+        tilted, full_pose, limit = p[8 * n + 12], p[8 * n + 13], p[8 * n + 14]
+        xp = namespace(refs, acc, disturbance)
+        m = refs.shape[0]
+        f = required_force(self.airframe, acc, refs[:, 6:9], refs[:, 3:6], disturbance[0:3])
+        torque = [-disturbance[3 + i] * ca.DM.ones(m, 1) for i in range(3)]
+        # thrust vectoring about the (possibly tilted) trim
+        level = thrust_attitude(f, xp.col(refs, 5), self._max_tilt)
+        # short-circuit selections (CasADi switches): only the form the configuration names is evaluated
+        attitude = ca.if_else(tilted > 0.5, compose_attitude(level, rotation), level, True)
+        rates = gradient_rows(xp, attitude, self._dt) if m > 1 else xp.zeros_like(attitude)
+        body_rates = body_rates_from_euler_rates(attitude, rates)
+        thrust = limit_tilt(f, self._max_tilt)
+        norm = xp.sqrt(xp.col(thrust, 0) ** 2 + xp.col(thrust, 1) ** 2 + xp.col(thrust, 2) ** 2)
+        states = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
+                            *[xp.col(refs, i) for i in range(6, 9)], *[xp.col(body_rates, i) for i in range(3)])
+        wrench = xp.columns(*[axis[i] * norm for i in range(3)], *torque)
+        if self.full_pose:
+            force_b = rotate(refs[:, 3:6], f, transpose=True)
+            fp_states, fp_wrench = refs, xp.columns(*[xp.col(force_b, i) for i in range(3)], *torque)
+            if math.isfinite(self.lateral_limit):
+                relieved = relieved_attitude(refs[:, 3:6], f, limit, self._max_tilt)
+                force_r = rotate(relieved, f, transpose=True)
+                r_states = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(relieved, i) for i in range(3)],
+                                      *[xp.col(refs, i) for i in range(6, 12)])
+                r_wrench = xp.columns(*[xp.col(force_r, i) for i in range(3)], *torque)
+                relief = limit > 0
+                fp_states = ca.if_else(relief, r_states, fp_states, True)
+                fp_wrench = ca.if_else(relief, r_wrench, fp_wrench, True)
+            states = ca.if_else(full_pose > 0.5, fp_states, states, True)
+            wrench = ca.if_else(full_pose > 0.5, fp_wrench, wrench, True)
+        w = wrench[:-1, :] if m > 1 else wrench
+        rows = w.shape[0]
+        return states, clip(CASADI, ca.mtimes(w, alloc.T), ca.repmat(lo.T, rows, 1), ca.repmat(hi.T, rows, 1))
 
     def wrench_targets(self, refs: Any, acc: Any, disturbance: Any, t: float | None = None) -> tuple[Any, Any]:
         """Target states (M, 12) and the body wrench (M, 6) [N, N m] that holds them; ``t`` [s]: the time of the

@@ -154,16 +154,26 @@ def rotate(euler: Any, v: Any, transpose: bool = False) -> Any:
 
 def compose_attitude(euler: Any, rotation: Any) -> Any:
     """ZYX angles (M, 3) [rad] of ``R(euler) @ rotation`` row by row, for stacked ZYX angles ``euler`` (M, 3)
-    and a constant (3, 3) numeric rotation (a body-fixed offset, e.g. a trim attitude); numpy arrays or CasADi
-    matrices (:mod:`mrctrl.arrays`). The yaw stays within pi of the input's (no wrap where the input's yaw is
-    unwrapped). Singular, as every ZYX extraction, at pitch = +-90 deg."""
+    and a constant (3, 3) rotation (a body-fixed offset, e.g. a trim attitude; numeric, or a CasADi matrix, a
+    parameter of a compiled function); numpy arrays or CasADi matrices (:mod:`mrctrl.arrays`). The yaw stays
+    within pi of the input's (no wrap where the input's yaw is unwrapped). Singular, as every ZYX extraction,
+    at pitch = +-90 deg."""
     xp = namespace(euler)
     c = [xp.col(euler, i) for i in range(3)]
     rows = _rotation_entries(xp.cos(c[0]), xp.sin(c[0]), xp.cos(c[1]), xp.sin(c[1]), xp.cos(c[2]), xp.sin(c[2]))
-    Rh = np.asarray(rotation, dtype=float).reshape(3, 3)
+    if is_symbolic(rotation):  # a CasADi (3, 3): the rotation is a parameter of a compiled function
+        Rs = rotation
+
+        def value(i: int, j: int) -> Any:
+            return Rs[i, j]
+    else:
+        Rh = np.asarray(rotation, dtype=float).reshape(3, 3)
+
+        def value(i: int, j: int) -> Any:
+            return float(Rh[i, j])
 
     def entry(i: int, j: int) -> Any:
-        return rows[i][0] * float(Rh[0, j]) + rows[i][1] * float(Rh[1, j]) + rows[i][2] * float(Rh[2, j])
+        return rows[i][0] * value(0, j) + rows[i][1] * value(1, j) + rows[i][2] * value(2, j)
 
     roll = xp.atan2(entry(2, 1), entry(2, 2))
     pitch = -xp.asin(xp.fmin(xp.fmax(entry(2, 0), -1.0), 1.0))

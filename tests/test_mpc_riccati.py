@@ -71,8 +71,8 @@ def _kkt(A, B, c, q, r, Q, R, P, N):
 
 
 def _compiled_lq(N, Q, R, P, iterations=0):
-    return compile_function(lq_function(N, Q, R, P, iterations, placeholder=True),
-                            patch=lambda src: patch_lq(src, lq_source(N, Q, R, P, iterations)))
+    return compile_function(lq_function(N, Q, R, iterations, placeholder=True),
+                            patch=lambda src: patch_lq(src, lq_source(N, Q, R, iterations)))
 
 
 def _call(f, *args):
@@ -87,8 +87,8 @@ def test_c_recursion_equals_its_casadi_form_and_the_dense_kkt_solution(N, nw, se
     free = [np.full((nw, N), -1e9), np.full((nw, N), 1e9), np.zeros((nw, N))]  # bounds never active, no seed
     for iterations in (0, 10):
         compiled = _compiled_lq(N, Q, R, P, iterations)
-        casadi_out = _call(lq_function(N, Q, R, P, iterations), A, B, c, q, r, *free, iterations)
-        c_out = _call(compiled, A, B, c, q, r, *free, iterations)
+        casadi_out = _call(lq_function(N, Q, R, iterations), A, B, c, q, r, *free, iterations, P)
+        c_out = _call(compiled, A, B, c, q, r, *free, iterations, P)
         scale = max(1.0, np.abs(dX).max(), np.abs(lam).max())
         for out in (casadi_out, c_out):
             for got, want in zip(out[:3], (dX, dU, lam), strict=True):
@@ -119,8 +119,8 @@ def test_active_set_solver_gives_daqps_box_constrained_minimiser(N, nw, seed):
     compiled = _compiled_lq(N, Q, R, P, 20)
     wrong = np.where(rng.random((nw, N)) < 0.5, 1.0, -1.0)
     for seed_set in (np.zeros((nw, N)), wrong):
-        for f in (compiled, lq_function(N, Q, R, P, 20)):
-            dX, dU, lam, lam_u, info = _call(f, A, B, c, q, r, lo, hi, seed_set, 20)
+        for f in (compiled, lq_function(N, Q, R, 20)):
+            dX, dU, lam, lam_u, info = _call(f, A, B, c, q, r, lo, hi, seed_set, 20, P)
             assert info[0].item() == 1.0 and info[1].item() >= 1
             np.testing.assert_allclose(dU, dU_ref, rtol=0, atol=1e-9 * np.abs(dU_ref).max())
             np.testing.assert_allclose(dX, z[x_cols].reshape(N, Q.size).T, rtol=0, atol=1e-8 * np.abs(dX).max())
@@ -129,10 +129,10 @@ def test_active_set_solver_gives_daqps_box_constrained_minimiser(N, nw, seed):
             at_hi, at_lo = dU == hi, dU == lo
             assert np.all(lam_u[~(at_hi | at_lo)] == 0) and np.all(lam_u[at_hi] >= 0) and np.all(lam_u[at_lo] <= 0)
     # too few changes allowed, at build time or by the call's limit: not ok (the step then hands the QP to HPIPM)
-    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong, 20)[4][0].item() == 0.0
-    for f in (compiled, lq_function(N, Q, R, P, 20)):
-        assert _call(f, A, B, c, q, r, lo, hi, wrong, 1)[4][0].item() == 0.0
-        assert _call(f, A, B, c, q, r, lo, hi, wrong, 0)[4][0].item() == 1.0  # one solve, not checked
+    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong, 20, P)[4][0].item() == 0.0
+    for f in (compiled, lq_function(N, Q, R, 20)):
+        assert _call(f, A, B, c, q, r, lo, hi, wrong, 1, P)[4][0].item() == 0.0
+        assert _call(f, A, B, c, q, r, lo, hi, wrong, 0, P)[4][0].item() == 1.0  # one solve, not checked
 
 
 @pytest.mark.parametrize("N, nw, seed, width",
@@ -157,10 +157,10 @@ def test_interior_point_phase_gives_daqps_minimiser_when_the_changes_run_out(N, 
     z = qpsolvers.solve_qp(H, g, A=Aeq, b=beq, lb=lb, ub=ub, solver="daqp", primal_tol=1e-12)
     dU_ref = z[u_cols].reshape(N, nw).T
     wrong = np.where(rng.random((nw, N)) < 0.5, 1.0, -1.0)
-    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong, 1)[4][0].item() == 0.0
-    ipm = compile_function(lq_function(N, Q, R, P, 1, placeholder=True),
-                           patch=lambda src: patch_lq(src, lq_source(N, Q, R, P, 1, interior_point=30)))
-    dX, dU, lam, lam_u, info = _call(ipm, A, B, c, q, r, lo, hi, wrong, 1)
+    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong, 1, P)[4][0].item() == 0.0
+    ipm = compile_function(lq_function(N, Q, R, 1, placeholder=True),
+                           patch=lambda src: patch_lq(src, lq_source(N, Q, R, 1, interior_point=30)))
+    dX, dU, lam, lam_u, info = _call(ipm, A, B, c, q, r, lo, hi, wrong, 1, P)
     assert info[0].item() == 1.0 and info[2].item() >= 1  # answered, by the interior-point phase
     scale = np.abs(dU_ref).max()
     np.testing.assert_allclose(dU, dU_ref, rtol=0, atol=1e-8 * scale)
@@ -210,22 +210,22 @@ def test_jacobian_patterns_skip_only_exact_zeros(N, nw, seed):
     tight = [np.full((nw, N), -w), np.full((nw, N), w), np.where(rng.random((nw, N)) < 0.5, 1.0, -1.0)]
 
     def compiled(**patterns):
-        return compile_function(lq_function(N, Q, R, P, 1, placeholder=True), patch=lambda src: patch_lq(
-            src, lq_source(N, Q, R, P, 1, interior_point=30, **patterns)))
+        return compile_function(lq_function(N, Q, R, 1, placeholder=True), patch=lambda src: patch_lq(
+            src, lq_source(N, Q, R, 1, interior_point=30, **patterns)))
 
     plain, masked = compiled(), compiled(a_pattern=a_pat, b_pattern=b_pat)
     for bounds in (free, tight):
-        want, got = _call(plain, A, B, c, q, r, *bounds, 1), _call(masked, A, B, c, q, r, *bounds, 1)
+        want, got = _call(plain, A, B, c, q, r, *bounds, 1, P), _call(masked, A, B, c, q, r, *bounds, 1, P)
         assert got[4][0].item() == 1.0
         for a, b in zip(want, got, strict=True):
             assert np.array_equal(a, b)
-    got = _call(masked, A, B, c, q, r, *free, 1)
+    got = _call(masked, A, B, c, q, r, *free, 1, P)
     scale = max(1.0, np.abs(dX).max(), np.abs(lam).max())
     for g, ref in zip(got[:3], (dX, dU, lam), strict=True):
         np.testing.assert_allclose(g, ref, rtol=0, atol=1e-9 * scale)
-    assert "MRCTRL_LQ_A_COLUMNS" in lq_source(N, Q, R, P, a_pattern=a_pat)
+    assert "MRCTRL_LQ_A_COLUMNS" in lq_source(N, Q, R, a_pattern=a_pat)
     with pytest.raises(ValueError, match="MRCTRL_LQ_B_COLUMNS"):
-        lq_source(N, Q, R, P, b_pattern=b_pat[:, :-1])
+        lq_source(N, Q, R, b_pattern=b_pat[:, :-1])
 
 
 def test_c_recursion_reports_a_non_positive_input_hessian_and_non_finite_data():
@@ -235,26 +235,26 @@ def test_c_recursion_reports_a_non_positive_input_hessian_and_non_finite_data():
     free = [np.full((6, N), -1e9), np.full((6, N), 1e9), np.zeros((6, N))]
     R_bad = R.copy()
     R_bad[2] = -1e6  # R + B' P B is indefinite
-    assert _call(_compiled_lq(N, Q, R_bad, P), A, B, c, q, r, *free, 0)[4][0].item() == 0.0
+    assert _call(_compiled_lq(N, Q, R_bad, P), A, B, c, q, r, *free, 0, P)[4][0].item() == 0.0
     good = _compiled_lq(N, Q, R, P, 10)
     A_nan = A.copy()
     A_nan[3, 5] = np.nan
-    assert _call(good, A_nan, B, c, q, r, *free, 10)[4][0].item() == 0.0
-    assert _call(good, A, B, c, q, r, *free, 10)[4][0].item() == 1.0
+    assert _call(good, A_nan, B, c, q, r, *free, 10, P)[4][0].item() == 0.0
+    assert _call(good, A, B, c, q, r, *free, 10, P)[4][0].item() == 1.0
     # the placeholder: never ok, also for NaN data
-    ph = lq_function(N, Q, R, P, 10, placeholder=True)
-    assert _call(ph, A, B, c, q, r, *free, 10)[4][0].item() == 0.0
-    assert not _call(ph, A_nan, B, c, q, r, *free, 10)[4][0].item() > 0.5
+    ph = lq_function(N, Q, R, 10, placeholder=True)
+    assert _call(ph, A, B, c, q, r, *free, 10, P)[4][0].item() == 0.0
+    assert not _call(ph, A_nan, B, c, q, r, *free, 10, P)[4][0].item() > 0.5
 
 
 def test_patch_leaves_other_code_alone_and_refuses_an_unknown_form():
     assert patch_lq("int main(void) { return 0; }\n", "/* c */") == "int main(void) { return 0; }\n"
-    f = lq_function(3, np.ones(12), np.ones(6), np.eye(12), placeholder=True)
+    f = lq_function(3, np.ones(12), np.ones(6), placeholder=True)
     gen = ca.CodeGenerator("probe_lq.c", {"with_header": False})
     gen.add(ca.Function("outer", f.mx_in(), f(*f.mx_in())))
     code = gen.dump()
     assert code.count(f"/* {LQ_FUNCTION_NAME}:(") == 1
-    patched = patch_lq(code, lq_source(3, np.ones(12), np.ones(6), np.eye(12)))
+    patched = patch_lq(code, lq_source(3, np.ones(12), np.ones(6)))
     assert "return mrctrl_lq_riccati(arg, res);" in patched and "MRCTRL_LQ_N 3" in patched
     with pytest.raises(RuntimeError, match="expected form"):
         patch_lq(code.replace("casadi_real* w, int mem) {", "casadi_real* w, int m) {"), "/* c */")
@@ -369,6 +369,7 @@ def test_unpatched_placeholder_leaves_every_qp_to_hpipm():
 
     backend.codegen_patch = other_form
     backend._functions.clear()
+    backend._compiled.clear()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         backend.set_reference(ref)

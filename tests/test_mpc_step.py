@@ -76,7 +76,8 @@ def test_failed_rotor_stays_stopped_and_matches_the_dense_rti():
     af = AIRFRAMES["flat"].with_failed_rotors([0])
     err, fast, _, statuses = _lockstep(af, Hover(position=(0.0, 0.0, 0.3)), 1.0)
     assert err < 1e-8 and all(s.usable for s, _ in statuses)
-    assert fast._backend.structure["nu"][0] == 5  # the failed rotor is not a QP variable
+    # the failed rotor stays a QP variable, decoupled by its configuration (no authority, input held at zero)
+    assert fast._backend.structure["nu"][0] == 6 and fast._backend.configuration.alive.tolist() == [0, 1, 1, 1, 1, 1]
     assert np.all(fast.last_result.predicted_inputs[:, 0] == 0.0)
 
 
@@ -229,7 +230,7 @@ def test_casadi_generated_hpipm_call_is_patched_and_repeatable():
     assert "if (d.return_status!=0)" in source and "if (d.return_status!=0)" not in patched
     g = compile_function(f, hpipm_flags(), patch_hpipm_codegen)
     args = [np.array([0.5, 0.0, 0.0, 0.0, 0.0]), np.zeros(13), np.zeros(6), np.zeros(3), np.zeros(6),
-            np.zeros(12 * 21), np.zeros(6 * 20)]
+            np.zeros(12 * 21), np.zeros(6 * 20), backend.configuration_in]
     reference = [np.array(v) for v in f(*args)]
     for _ in range(4):  # the unpatched library changed its answers from the second call on
         for r, v in zip(reference, g(*args), strict=True):
@@ -285,7 +286,7 @@ def test_hpipm_per_stage_patches_keep_the_answers():
     x_meas[0:3] += [0.3, -0.2, 0.1]  # off the reference: a QP with a non-trivial step
     x_meas[7:10] += [0.5, 0.0, -0.3]
     args = [np.array([0.5, 0.0, 0.0, 0.0, 1.0]), x_meas, np.array([0.5, -0.3, 1.0, 0.0, 0.0, 0.01]), np.zeros(3),
-            np.zeros(6), np.zeros(12 * 21), np.zeros(6 * 20)]
+            np.zeros(6), np.zeros(12 * 21), np.zeros(6 * 20), backend.configuration_in]
     reference = [np.array(v) for v in f(*args)]
     assert np.max(np.abs(reference[1] - reference[1][0])) > 1e-3  # the inputs move along the horizon
     first = [np.array(v) for v in g(*args)]

@@ -90,6 +90,9 @@ class NMPC:
             the measured state predicted over the sensor latency and the computation delay through the commands
             already sent (:mod:`controllers.latency`); None: from the measurement as it is.
         config: a complete :class:`MPCConfig` instead of the individual settings above.
+
+    After a rotor loss, :meth:`for_failed_rotors` gives the controller of the damaged vehicle, which runs this
+    one's compiled step with its own configuration (no build at the failure).
     """
 
     def __init__(
@@ -122,6 +125,7 @@ class NMPC:
         wind: Any = None,
         latency: LatencyConfig | LatencyPredictor | None = None,
         config: MPCConfig | None = None,
+        shared_step: NMPC | None = None,
     ) -> None:
         if not isinstance(airframe, Airframe):
             raise InputError(f"airframe must be an Airframe, got {type(airframe).__name__}")
@@ -163,7 +167,8 @@ class NMPC:
                                        **({} if limit is None else {"lateral_limit": limit}))
         self._backend: Any = None
         self.reference = reference
-        self._backend = make_backend(self.ocp, self._target, self._reference)
+        self._backend = make_backend(self.ocp, self._target, self._reference,
+                                     None if shared_step is None else shared_step._backend)
         self._robust: NLPBackend | None = None  # the "ipopt" recovery stage of a real-time iteration
         if "ipopt" in config.recovery and self._backend.name in _RTI_BACKENDS:
             budget = config.period if config.recovery_time is None else config.recovery_time
@@ -176,12 +181,27 @@ class NMPC:
         self.observer = make_observer(self.airframe, self.period, observer, config.motor_model,
                                       config.rotor_aerodynamics)
         self.predictor = make_predictor(self.airframe, self.period, latency)
+        # what the controller of the damaged vehicle is built with (for_failed_rotors): settings, not instances
+        self._observer_setting = observer.config if isinstance(observer, DisturbanceObserver) else observer
+        self._latency_setting = latency.config if isinstance(latency, LatencyPredictor) else latency
         self._motor: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, z(t), command from t), normalised
         self._z = self.ocp.u_hover_n[:self.ocp.n_motor].copy()  # this step's motor-state estimate
         self._lower, self._upper = airframe.rotor_limits()
         self._plan: _Plan | None = None
         self._last_command: np.ndarray | None = None
         self.last_result: MPCResult | None = None
+
+    def for_failed_rotors(self, failed: Any) -> NMPC:
+        """The NMPC of this airframe with the rotors ``failed`` (0-based indices, in addition to those already
+        failed), with the same settings, reference, wind, observer and latency settings. With the ``"fast"``
+        solver it runs this controller's compiled step, passing its own configuration (failed rotors, bounds,
+        terminal weight, trim targets: :class:`~controllers.mpc.step.StepConfiguration`): nothing is generated
+        or compiled, so the controllers for every single loss cost about a tenth of a second each, and switching
+        to one at a failure is a new vector. Raises :class:`~mrctrl.errors.InputError` when the damaged vehicle
+        cannot hover (as the constructor does)."""
+        damaged = self.airframe.with_failed_rotors(list(failed))
+        return NMPC(damaged, config=self.config, reference=self._reference, observer=self._observer_setting,
+                    wind=self.wind, latency=self._latency_setting, shared_step=self)
 
     # ------------------------------------------------------------------ configuration
     @property

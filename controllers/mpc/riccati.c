@@ -8,8 +8,7 @@
                            check of it)
      MRCTRL_LQ_IPM         optional (default 0): interior-point iterations after the active-set method used up
                            its changes (below), MRCTRL_LQ_IPM_POLISH (default 10) the changes of its polish
-     mrctrl_lq_q[NX], mrctrl_lq_r[NW], mrctrl_lq_p[NX*NX]   the diagonal stage weights and the terminal weight
-                                                            (column-major), exact constants
+     mrctrl_lq_q[NX], mrctrl_lq_r[NW]   the diagonal stage weights, exact constants
    Arguments, all column-major:
      arg[0] A    (NX x NX N)  stage Jacobians d x_{k+1} / d x_k, stage k in columns k NX .. k NX + NX - 1
      arg[1] B    (NX x NW N)  d x_{k+1} / d u_k over the working rotors
@@ -20,6 +19,8 @@
      arg[6] hi   (NW x N)     upper bounds of du_k
      arg[7] seed (NW x N)     the first active set: > 0.5 fixed at hi, < -0.5 fixed at lo, else free
      arg[8] limit (1)         active-set changes allowed in this call (at most MRCTRL_LQ_ITERATIONS)
+     arg[9] P    (NX x NX)    the terminal weight, symmetric (an argument: the step's configuration carries it, so
+                              that one compiled step serves every set of failed rotors)
    Results:
      res[0] dX    (NX x N)    dx_1 .. dx_N (dx_0 = 0: the measured state)
      res[1] dU    (NW x N)    du_0 .. du_{N-1}
@@ -114,6 +115,7 @@ typedef struct { mrctrl_v2 v[LQ_NV]; } mrctrl_col;  /* one state-length column *
 
 MRCTRL_LQ_STORAGE mrctrl_col mrctrl_lq_gain[LQ_N][LQ_NW];  /* K_k' by columns: du_i = K'(:, i) . dx + kff_i */
 MRCTRL_LQ_STORAGE double mrctrl_lq_feed[LQ_N][LQ_NW];
+MRCTRL_LQ_STORAGE const double *mrctrl_lq_p;  /* the running call's terminal weight (arg[9]) */
 MRCTRL_LQ_STORAGE const double *mrctrl_lq_sigma;  /* (NW x N) added to R's diagonal by a solve, or 0 */
 #if MRCTRL_LQ_IPM > 0
 /* the last solve's factors, for another right-hand side (mrctrl_lq_resolve): L of each stage's input Hessian and
@@ -605,24 +607,25 @@ static int mrctrl_lq_riccati(const double** arg, double** res) {
   double *dU, *lam_u, total = 0.0;
   int i, j, k, ok = 1, changes = 0, exhausted = 0, ipm = 0;
   {  /* inputs and results must not share memory (CasADi gives a call distinct work vectors; checked anyway) */
-    const double *in_lo[8], *in_hi[8], *out_lo[4], *out_hi[4];
-    const int in_n[8] = {LQ_NX * LQ_NX * LQ_N, LQ_NX * LQ_NW * LQ_N, LQ_NX * LQ_N, LQ_NX * LQ_N, LQ_NW * LQ_N,
-                         LQ_NW * LQ_N, LQ_NW * LQ_N, LQ_NW * LQ_N};
+    const double *in_lo[10], *in_hi[10], *out_lo[4], *out_hi[4];
+    const int in_n[10] = {LQ_NX * LQ_NX * LQ_N, LQ_NX * LQ_NW * LQ_N, LQ_NX * LQ_N, LQ_NX * LQ_N, LQ_NW * LQ_N,
+                          LQ_NW * LQ_N, LQ_NW * LQ_N, LQ_NW * LQ_N, 1, LQ_NX * LQ_NX};
     const int out_n[4] = {LQ_NX * LQ_N, LQ_NW * LQ_N, LQ_NX * LQ_N, LQ_NW * LQ_N};
-    for (i = 0; i < 8; ++i) { in_lo[i] = arg[i]; in_hi[i] = arg[i] + in_n[i]; }
+    for (i = 0; i < 10; ++i) { in_lo[i] = arg[i]; in_hi[i] = arg[i] + in_n[i]; }
     for (i = 0; i < 4; ++i) { out_lo[i] = res[i]; out_hi[i] = res[i] + out_n[i]; }
     for (i = 0; i < 4; ++i) {
       if (!res[i]) ok = 0;
-      for (j = 0; j < 8; ++j) if (!arg[j] || (out_lo[i] < in_hi[j] && in_lo[j] < out_hi[i])) ok = 0;
+      for (j = 0; j < 10; ++j) if (!arg[j] || (out_lo[i] < in_hi[j] && in_lo[j] < out_hi[i])) ok = 0;
       for (j = 0; j < i; ++j) if (out_lo[i] < out_hi[j] && out_lo[j] < out_hi[i]) ok = 0;
     }
-    if (!ok || !res[4] || !arg[8]) {
+    if (!ok || !res[4]) {
       if (res[4]) { res[4][0] = 0.0; res[4][1] = 0.0; res[4][2] = 0.0; }
       return 0;
     }
   }
   dU = res[1];
   lam_u = res[3];
+  mrctrl_lq_p = arg[9];
   limit = arg[8][0] >= MRCTRL_LQ_ITERATIONS ? MRCTRL_LQ_ITERATIONS : arg[8][0] > 0.0 ? (int) arg[8][0] : 0;
   for (k = 0; k < LQ_N; ++k)
     for (i = 0; i < LQ_NW; ++i) fix[k][i] = seed[k * LQ_NW + i] > 0.5 ? 1 : seed[k * LQ_NW + i] < -0.5 ? -1 : 0;

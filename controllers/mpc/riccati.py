@@ -33,7 +33,7 @@ minimiser).
 The method is ``riccati.c``, compiled into the step's library: CasADi generates the step with a placeholder
 Function (:func:`lq_function`; the same method in CasADi, unrolled, is what runs when the step is not compiled
 and what the tests hold the C code to) and :func:`patch_lq` replaces the placeholder's generated body by the C
-code with this OCP's weights as exact constants.
+code with this OCP's stage weights as exact constants (the terminal weight is an argument).
 """
 
 from __future__ import annotations
@@ -56,10 +56,11 @@ LQ_FUNCTION_NAME = "mrctrl_lq_solve"
 _SOURCE = Path(__file__).with_name("riccati.c")
 
 
-def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: int = 0,
+def lq_function(N: int, Q: np.ndarray, R: np.ndarray, iterations: int = 0,
                 placeholder: bool = False) -> ca.Function:
     """``mrctrl_lq_solve``: (A (nx, nx N), B (nx, nw N), c (nx, N), q (nx, N), r (nw, N), lo (nw, N), hi (nw, N),
-    seed (nw, N), limit) -> (dX (nx, N), dU (nw, N), lam (nx, N), lam_u (nw, N), info (3)) as in ``riccati.c``,
+    seed (nw, N), limit, P (nx, nx)) -> (dX (nx, N), dU (nw, N), lam (nx, N), lam_u (nw, N), info (3)) as in
+    ``riccati.c`` (P, the terminal weight, an argument: the compiled step's configuration carries it),
     written in CasADi (SX stage Functions called N times per solve, the ``iterations`` + 1 solves of the
     active-set method unrolled): the step's uncompiled form and the reference the tests hold the C code to.
     ``limit`` (at most ``iterations``) is the number of active-set changes this call allows; ``info`` = [ok,
@@ -70,12 +71,12 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
     With ``placeholder`` the body is zeros and ok = 0 (the step then runs HPIPM): the form compiled and patched
     by :func:`patch_lq` (generating the recursion's CasADi code only to replace it would cost compile time), so
     that code the patch does not fit stays correct."""
-    Q, R, P = np.asarray(Q, float), np.asarray(R, float), np.asarray(P, float)
+    Q, R = np.asarray(Q, float), np.asarray(R, float)
     nx, nw = Q.size, R.size
     ins = [ca.MX.sym("A", nx, nx * N), ca.MX.sym("B", nx, nw * N), ca.MX.sym("c", nx, N), ca.MX.sym("q", nx, N),
            ca.MX.sym("r", nw, N), ca.MX.sym("lo", nw, N), ca.MX.sym("hi", nw, N), ca.MX.sym("seed", nw, N),
-           ca.MX.sym("limit")]
-    names = (["A", "B", "c", "q", "r", "lo", "hi", "seed", "limit"], ["dX", "dU", "lam", "lam_u", "info"])
+           ca.MX.sym("limit"), ca.MX.sym("P", nx, nx)]
+    names = (["A", "B", "c", "q", "r", "lo", "hi", "seed", "limit", "P"], ["dX", "dU", "lam", "lam_u", "info"])
     if placeholder:
         # ok = 0 (NaN for a NaN A: not > 0.5 either), an expression of A: CasADi folds a call whose outputs depend
         # on no non-constant argument (e.g. a zero seed), and the C body would then never be called
@@ -109,7 +110,7 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
     u = ca.mtimes(Ks, xs) + ks
     forward = ca.Function("mrctrl_lq_forward", [xs, As, Bs, cs, Ks, ks], [ca.mtimes(As, xs) + ca.mtimes(Bs, u) + cs, u])
 
-    A, B, c, q, r, lo, hi, seed, limit = ins
+    A, B, c, q, r, lo, hi, seed, limit, P = ins
     limit = ca.fmin(ca.fmax(ca.floor(limit), 0), iterations)
     Ak = [A[:, k * nx:(k + 1) * nx] for k in range(N)]
     Bk = [B[:, k * nw:(k + 1) * nw] for k in range(N)]
@@ -118,7 +119,7 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
         at_hi, at_lo = fix > 0.5, fix < -0.5
         fixed_m = at_hi + at_lo
         value_m = at_hi * hi + at_lo * lo
-        Pm, pm = ca.MX(ca.DM(P)), q[:, N - 1]
+        Pm, pm = P, q[:, N - 1]
         gain: list[Any] = [None] * N
         for k in range(N - 1, -1, -1):
             qk = q[:, k - 1] if k > 0 else ca.MX.zeros(nx)
@@ -131,7 +132,7 @@ def lq_function(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations:
             dX.append(x)
             dU.append(ca.if_else(fixed_m[:, k], value_m[:, k], uk))
         lam: list[Any] = [None] * N
-        lam[N - 1] = ca.mtimes(ca.DM(P), dX[N - 1]) + q[:, N - 1]
+        lam[N - 1] = ca.mtimes(P, dX[N - 1]) + q[:, N - 1]
         for k in range(N - 1, 0, -1):
             lam[k - 1] = q[:, k - 1] + ca.DM(Q) * dX[k - 1] + ca.mtimes(Ak[k].T, lam[k])
         lam_u = [fixed_m[:, k] * -(ca.DM(R) * dU[k] + r[:, k] + ca.mtimes(Bk[k].T, lam[k])) for k in range(N)]
@@ -176,22 +177,23 @@ def _column_masks(name: str, pattern: np.ndarray | None, shape: tuple[int, int])
     return f"#define {name} {{{', '.join(f'{m:#x}ull' for m in masks)}}}\n"
 
 
-def lq_source(N: int, Q: np.ndarray, R: np.ndarray, P: np.ndarray, iterations: int = 0,
+def lq_source(N: int, Q: np.ndarray, R: np.ndarray, iterations: int = 0,
               thread_local: bool = True, interior_point: int = 0, a_pattern: np.ndarray | None = None,
               b_pattern: np.ndarray | None = None) -> str:
     """The C of ``riccati.c`` for this OCP: the sizes, the active-set changes allowed, the interior-point
-    iterations after they ran out (``interior_point``; 0: none, the call is then not ok), the weights as exact
-    constants and the recursion. With ``thread_local`` False its storage is plain static (the C export: one
-    instance, no TLS). ``a_pattern`` (nx, nx) and ``b_pattern`` (nx, nw), booleans: where the stage Jacobians
-    A_k and B_k can be nonzero (:attr:`TrackingOCP.jacobian_pattern`); the recursions skip the other entries,
-    which must be exact zeros (None: every entry is used)."""
-    Q, R, P = np.asarray(Q, float), np.asarray(R, float), np.asarray(P, float)
+    iterations after they ran out (``interior_point``; 0: none, the call is then not ok), the stage weights as
+    exact constants (the terminal weight is an argument) and the recursion. With ``thread_local`` False its
+    storage is plain static (the C export: one instance, no TLS). ``a_pattern`` (nx, nx) and ``b_pattern``
+    (nx, nw), booleans: where the stage Jacobians A_k and B_k can be nonzero
+    (:attr:`TrackingOCP.jacobian_pattern`); the recursions skip the other entries, which must be exact zeros
+    (None: every entry is used)."""
+    Q, R = np.asarray(Q, float), np.asarray(R, float)
     head = (f"#define MRCTRL_LQ_N {int(N)}\n#define MRCTRL_LQ_NX {Q.size}\n#define MRCTRL_LQ_NW {R.size}\n"
             f"#define MRCTRL_LQ_ITERATIONS {int(iterations)}\n#define MRCTRL_LQ_IPM {int(interior_point)}\n"
             + ("" if thread_local else "#define MRCTRL_LQ_STORAGE static\n")
             + _column_masks("MRCTRL_LQ_A_COLUMNS", a_pattern, (Q.size, Q.size))
             + _column_masks("MRCTRL_LQ_B_COLUMNS", b_pattern, (Q.size, R.size))
-            + _c_array("mrctrl_lq_q", Q) + _c_array("mrctrl_lq_r", R) + _c_array("mrctrl_lq_p", P))
+            + _c_array("mrctrl_lq_q", Q) + _c_array("mrctrl_lq_r", R))
     return head + _SOURCE.read_text()
 
 

@@ -54,15 +54,17 @@ def available_solvers() -> tuple[str, ...]:
     return tuple(names)
 
 
-def make_backend(ocp: TrackingOCP, target: Any = None, reference: Any = None) -> Any:
+def make_backend(ocp: TrackingOCP, target: Any = None, reference: Any = None, shared: Any = None) -> Any:
     """The backend named by ``ocp.config.solver``; a clear error lists the usable names. ``"fast"`` needs
-    the NMPC's :class:`~controllers.targets.TargetGenerator` and reference (they are built into its Function)."""
+    the NMPC's :class:`~controllers.targets.TargetGenerator` and reference (they are built into its Function);
+    ``shared``: the backend of the NMPC whose compiled step a ``"fast"`` one runs (the same vehicle with other
+    rotors failed), ignored by the others."""
     name = ocp.config.solver
     if name not in SOLVER_NAMES or name not in available_solvers() + ("rti",):
         raise InputError(f"unknown or unavailable MPC solver {name!r}; available: {', '.join(available_solvers())}"
                          " (sqp needs CasADi's hpipm plugin, fatrop its fatrop plugin)")
     if name in ("fast", "rti") and ca.has_conic("hpipm") and target is not None:
-        return StructuredRTI(ocp, target, reference)
+        return StructuredRTI(ocp, target, reference, shared=shared if isinstance(shared, StructuredRTI) else None)
     if name in ("fast", "rti", "rti-dense"):
         return RealTimeIteration(ocp)
     return NLPBackend(ocp, {"ipopt": "ipopt", "sqp": "sqpmethod", "fatrop": "fatrop"}[name])

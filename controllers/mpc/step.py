@@ -25,9 +25,10 @@ One call per control step (``Function.buffer()``, the Function kept alive next t
    the rest are exact zeros, about half of A_k with motor states); input bounds (with the rate limit to the
    previous command) and the tilt bound as simple bounds; a rate limit between stages by carrying
    ``du_{k-1}`` as extra states (the usual structure-preserving form) with
-   ``|du_k - du_{k-1} + U_k - U_{k-1}| <= rate dt`` as stage constraints; failed rotors are not variables
-   (their input stays at zero). Every vector is one gather from a few pooled MX matrices, so the generated C
-   has loops whose size does not depend on N;
+   ``|du_k - du_{k-1} + U_k - U_{k-1}| <= rate dt`` as stage constraints. A failed rotor stays a variable,
+   its column of B_k zeroed, its warm start (and motor state) at zero and its box [-1, 1]: it is decoupled
+   from the rest, and its step is zero. Every vector is one gather from a few pooled MX matrices, so the
+   generated C has loops whose size does not depend on N;
 7. **QP solve**, first by the **Riccati active-set solver** of :mod:`controllers.mpc.riccati` (``riccati.c``
    compiled into the step): the QP over the stages' input bounds by Riccati recursions with a set of inputs
    fixed at their bounds, a primal-dual active-set method started from the warm start's active set (the
@@ -63,7 +64,14 @@ HPIPM's blocks kept between QPs (:func:`patch_hpipm_persistent`) and the stage b
 columns (:func:`patch_hpipm_projections`); the answers are the same to rounding (bit for bit for the last
 two). :func:`patch_inline_helpers` makes CasADi's runtime helpers cheap to call (``fmax`` inline, the helpers
 hidden in the library: bit for bit the same). The reference's parameters are constants of the Function:
-changing the NMPC's reference builds (or loads from the cache) another one. Without a C compiler the same
+changing the NMPC's reference builds (or loads from the cache) another one.
+
+**Configuration.** What a rotor loss changes is an input of the step, not a constant
+(:class:`StepConfiguration`): which rotors work, the input bounds, the terminal weight P and the targets'
+allocation, trim attitude, force axis and verdict (:meth:`controllers.targets.TargetGenerator.parameter_vector`).
+One compiled step therefore serves the healthy vehicle and every set of its failed rotors: the NMPC of a damaged
+airframe (:meth:`controllers.mpc.nmpc.NMPC.for_failed_rotors`) shares the healthy one's compiled Function and
+passes its own configuration, so that switching at a failure is a new vector, not a build. Without a C compiler the same
 Function runs in CasADi's virtual machine, the active-set solver in CasADi and the hpipm plugin (slower, the same
 results).
 """
@@ -408,13 +416,51 @@ class StepSolution:
     iterations: int
 
 
+@dataclass(frozen=True)
+class StepConfiguration:
+    """The step's configuration input: what a rotor loss changes (module docstring), for one airframe.
+
+    ``alive`` (n,) 1 for a working rotor, 0 for a failed one; ``lower``, ``upper`` (n,) the QP's input bounds
+    (u / u_max; [-1, 1] for a failed rotor, whose step is zero anyway); ``terminal`` (nx, nx) the terminal
+    weight P; ``targets`` the target generator's :meth:`~controllers.targets.TargetGenerator.parameter_vector`."""
+
+    alive: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    terminal: np.ndarray
+    targets: np.ndarray
+
+    @classmethod
+    def of(cls, ocp: TrackingOCP, target: TargetGenerator) -> StepConfiguration:
+        """The configuration of ``ocp`` (its airframe's failed rotors, bounds and terminal weight) and ``target``."""
+        working = np.asarray(ocp.working_rotors, dtype=bool)
+        return cls(working.astype(float), np.where(working, ocp.bounds.u_lower, -1.0),
+                   np.where(working, ocp.bounds.u_upper, 1.0), np.array(ocp.P, dtype=float),
+                   target.parameter_vector())
+
+    def vector(self) -> np.ndarray:
+        """The flat input of the step: alive, lower, upper, P column by column, the targets' vector."""
+        return np.concatenate([self.alive, self.lower, self.upper, self.terminal.ravel(order="F"), self.targets])
+
+    @staticmethod
+    def split(v: ca.MX, nu: int, nx: int) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX, ca.MX]:
+        """The symbolic pieces (alive, lower, upper, P (nx, nx), targets) of a configuration vector ``v``."""
+        head = 3 * nu + nx * nx
+        return (v[0:nu], v[nu:2 * nu], v[2 * nu:3 * nu], ca.reshape(v[3 * nu:head], nx, nx), v[head:])
+
+
 class StructuredRTI:
-    """``solver="fast"``: the compiled structured real-time iteration (module docstring)."""
+    """``solver="fast"``: the compiled structured real-time iteration (module docstring).
+
+    ``shared``: another instance whose compiled steps this one uses (the NMPC of the same vehicle with other
+    rotors failed, :meth:`serves`); this one passes its own :class:`StepConfiguration`.
+    """
 
     name = "fast"
     whole_step = True  # NMPC calls step(); the generic solve(SolveInputs) path is not used
 
-    def __init__(self, ocp: TrackingOCP, target: TargetGenerator, reference: Any, qp_path: str = "active-set") -> None:
+    def __init__(self, ocp: TrackingOCP, target: TargetGenerator, reference: Any, qp_path: str = "active-set",
+                 shared: StructuredRTI | None = None) -> None:
         cfg = ocp.config
         self.ocp = ocp
         self.qp_path = self._qp_path(qp_path)
@@ -422,7 +468,15 @@ class StructuredRTI:
         self.N, self.nx, self.nu = ocp.N, ocp.nx, ocp.nu
         self.max_iterations = cfg.iteration_limit
         self.tolerance = cfg.tolerance
-        self.working = np.flatnonzero(ocp.working_rotors)
+        self.configuration = StepConfiguration.of(ocp, target)
+        if shared is not None:
+            why = shared.serves(self)
+            if why:
+                raise ValueError(f"StructuredRTI: the compiled step of {shared.ocp.airframe.name!r} cannot serve "
+                                 f"{ocp.airframe.name!r}: {why}")
+            self.qp_path = shared.qp_path
+        # the compiled Functions by reference (shared with `shared`); the buffers below are this instance's own
+        self._compiled: dict[Any, ca.Function] = shared._compiled if shared is not None else {}
         coupled = int(cfg.rate_limit is not None or ocp.bounds.max_tilt is not None)
         self.hpipm_tolerance = HPIPM_TOLERANCE[coupled]
         self.certificate_tolerance = CERTIFICATE_TOLERANCE[coupled]
@@ -445,8 +499,19 @@ class StructuredRTI:
         self.X_out = np.zeros((N + 1) * nx)
         self.U_out = np.zeros(N * nu)
         self.info_out = np.zeros(6)  # primal residual, dual residual, cost, finite, robust mode ran, answer source
+        self.configuration_in = self.configuration.vector()
         self._keep_alive: list[Any] = []
         self.set_reference(reference)
+
+    def serves(self, other: StructuredRTI) -> str:
+        """Why this instance's compiled steps cannot run ``other``'s OCP with ``other``'s configuration ('' when
+        they can: the same vehicle and settings, rotors failed or not, and targets of a form this step has)."""
+        a, b = self.ocp, other.ocp
+        if a.config != b.config:
+            return "another MPC configuration"
+        if a.airframe.replace(failed_rotors=(), name="x") != b.airframe.replace(failed_rotors=(), name="x"):
+            return "another airframe (not the same one with other rotors failed)"
+        return self.target.serves(other.target)
 
     # ------------------------------------------------------------------ building
     def _qp_path(self, qp_path: str) -> str:
@@ -457,9 +522,10 @@ class StructuredRTI:
 
     def use_qp_path(self, qp_path: str, reference: Any) -> None:
         """Solve the QP along ``qp_path`` (:data:`QP_PATHS`) from now on: the compiled steps are built (or loaded
-        from the cache) again, for ``reference``."""
+        from the cache) again, for ``reference`` (no longer shared with another instance)."""
         self.qp_path = self._qp_path(qp_path)
         self._functions.clear()
+        self._compiled = {}
         self.set_reference(reference)
 
     def set_reference(self, reference: Any) -> None:
@@ -470,16 +536,19 @@ class StructuredRTI:
         if key not in self._functions:
             ref = reference if symbolic else None
             lq = "none" if self.qp_path == "hpipm" else "casadi"
-            if self.ocp.config.compile:  # the LQ placeholder, replaced by riccati.c in the generated code
+            if key in self._compiled:
+                compiled = self._compiled[key]
+            elif self.ocp.config.compile:  # the LQ placeholder, replaced by riccati.c in the generated code
                 f = self.build_function(ref, lq="none" if lq == "none" else "placeholder")
                 compiled = compile_function(f, hpipm_flags(), self.codegen_patch)  # one library, HPIPM linked
                 if compiled is f:  # not compiled: at least the model linearisation is (the rest in the VM)
                     compiled = self.build_function(ref, compile_model=True, lq=lq)
             else:
                 compiled = self.build_function(ref, lq=lq)
+            self._compiled[key] = compiled
             buf, trigger = compiled.buffer()
             ins = [self.scalars_in, self.x0_in, self.dist_in, self.wind_in, self.u_prev_in, self.plan_X_in,
-                   self.plan_U_in]
+                   self.plan_U_in, self.configuration_in]
             if not symbolic:
                 ins += [self.refs_in, self.acc_in]
             for i, arr in enumerate(ins):
@@ -499,10 +568,10 @@ class StructuredRTI:
 
         def patch_riccati(code: str) -> str:
             a_pattern, b_pattern = self.ocp.jacobian_pattern
-            return patch_lq(code, lq_source(self.N, self.ocp.Q, self.ocp.R[self.working], self.ocp.P,
-                                            self.active_set_iterations, thread_local=persistent,
+            return patch_lq(code, lq_source(self.N, self.ocp.Q, self.ocp.R, self.active_set_iterations,
+                                            thread_local=persistent,
                                             interior_point=INTERIOR_POINT_ITERATIONS if self.active_set_iterations
-                                            else 0, a_pattern=a_pattern, b_pattern=b_pattern[:, self.working]))
+                                            else 0, a_pattern=a_pattern, b_pattern=b_pattern))
 
         def inline_helpers(code: str) -> str:
             return patch_inline_helpers(code, hidden=persistent)
@@ -521,7 +590,8 @@ class StructuredRTI:
         """The step as one CasADi (MX) Function, not compiled: inputs ``scalars`` [t, has_previous,
         has_plan, plan_t0, quaternion], ``x_measured`` (13: the quaternion state when ``quaternion`` is 1, else
         the 12 Euler states and a 0), ``disturbance`` (6), ``wind`` (3), ``u_previous``
-        (n, normalised), ``plan_X`` (12 (N+1), node by node), ``plan_U`` (n N) [, ``refs`` (12 (N+1)),
+        (n, normalised), ``plan_X`` (12 (N+1), node by node), ``plan_U`` (n N), ``configuration``
+        (:meth:`StepConfiguration.vector`) [, ``refs`` (12 (N+1)),
         ``acc`` (3 (N+1)) when ``reference`` is None: the samples of a reference without a symbolic form];
         outputs ``X`` (12 (N+1)), ``U`` (n N) (the new plan) and ``info`` = [primal residual, dual residual,
         cost, all finite, robust mode ran, answer source (0 HPIPM, 1 active set, 2 polished)]. Written with MX
@@ -534,8 +604,8 @@ class StructuredRTI:
             raise ValueError(f"lq must be 'casadi', 'placeholder' or 'none', got {lq!r}")
         ocp, cfg = self.ocp, self.ocp.config
         N, nx, nu = self.N, self.nx, self.nu
-        w = [int(i) for i in self.working]
-        nw = len(w)
+        w = list(range(nu))  # every rotor is a variable; the configuration zeroes a failed one's column of B
+        nw = nu
         dt = cfg.dt
         rate = cfg.rate_limit is not None and N > 1
         b = ocp.bounds
@@ -547,8 +617,10 @@ class StructuredRTI:
         u_prev = ca.MX.sym("u_previous", nu)
         plan_X = ca.MX.sym("plan_X", nx * (N + 1))
         plan_U = ca.MX.sym("plan_U", nu * N)
-        ins = [sc, x_meas, dist, wind, u_prev, plan_X, plan_U]
-        names = ["scalars", "x_measured", "disturbance", "wind", "u_previous", "plan_X", "plan_U"]
+        conf = ca.MX.sym("configuration", self.configuration_in.size)
+        ins = [sc, x_meas, dist, wind, u_prev, plan_X, plan_U, conf]
+        names = ["scalars", "x_measured", "disturbance", "wind", "u_previous", "plan_X", "plan_U", "configuration"]
+        alive, qp_lower, qp_upper, P, target_parameters = StepConfiguration.split(conf, nu, nx)
         t, has_prev, has_plan, t0, quaternion = sc[0], sc[1], sc[2], sc[3], sc[4]
         # the measured state in Euler form (the quaternion of a 12-state input replaced by the identity first)
         q_meas = ca.if_else(quaternion > 0.5, x_meas[3:7], ca.DM([1.0, 0.0, 0.0, 0.0]))
@@ -565,7 +637,7 @@ class StructuredRTI:
             refs, acc = ca.reshape(refs_in, N_EULER_STATES, N + 1).T, ca.reshape(acc_in, 3, N + 1).T
         else:
             refs, acc = symbolic_reference_states(reference, t + dt * ca.DM(np.arange(N + 1)))
-        targets, u_ref = self.target(refs, acc, dist)  # (N+1, 12), (N, n) normalised
+        targets, u_ref = self.target(refs, acc, dist, target_parameters)  # (N+1, 12), (N, n) normalised
         targets = ocp.state_targets(targets, u_ref)  # (N+1, nx): with the motor states' targets
         yaw = x0[5] + 2 * math.pi * ca.floor((targets[0, 5] - x0[5]) / (2 * math.pi) + 0.5)
         x0u = ca.vertcat(x0[0:5], yaw, x0[6:])
@@ -585,12 +657,17 @@ class StructuredRTI:
         Xw = ca.if_else(valid, X_sh, X_cold)
         Xw = ca.vertcat(x0u.T, Xw[1:, :])
         Uw = ca.if_else(valid, U_sh, u_ref)
+        # a failed rotor's input (and motor state) at zero, also in a plan made before it failed: then it gives no
+        # thrust in the prediction, and with its column of B zeroed its step is zero
+        Uw = Uw * ca.repmat(alive.T, N, 1)
+        if ocp.n_motor:
+            Xw = ca.horzcat(Xw[:, 0:N_EULER_STATES], Xw[:, N_EULER_STATES:] * ca.repmat(alive.T, N + 1, 1))
 
         # ---------------------------------------------------------------- 4. linearisation (mapped SX)
-        lin = ocp.stage_linearization.map(N, [False, False, True, True], [False, False, False])
+        lin = self._masked_linearization().map(N, [False, False, True, True, True], [False, False, False])
         if compile_model:
             lin = compile_function(lin)
-        Xn, Aj, Bj = lin(Xw[0:N, :].T, Uw.T, wind, dist)  # (12, N), (12, 12 N), (12, n N)
+        Xn, Aj, Bj = lin(Xw[0:N, :].T, Uw.T, wind, dist, alive)  # (12, N), (12, 12 N), (12, n N)
 
         # ---------------------------------------------------------------- 5. QP data
         # every QP vector is a permutation of a few pooled MX vectors (one gather each in C)
@@ -598,6 +675,7 @@ class StructuredRTI:
         offsets: dict[str, int] = {}
 
         def add(name: str, value: ca.MX) -> None:
+            assert name not in offsets, name
             offsets[name] = sum(int(v.numel()) for v in pool)
             pool.append(ca.vec(value))
 
@@ -606,13 +684,13 @@ class StructuredRTI:
 
         E = Xw - targets
         QE = ca.mtimes(E, ca.diag(ca.DM(ocp.Q)))  # (N+1, 12)
-        PE = ca.mtimes(ca.DM(ocp.P), E[N, :].T)  # (12, 1)
+        PE = ca.mtimes(P, E[N, :].T)  # (12, 1)
         RU = ca.mtimes(Uw - u_ref, ca.diag(ca.DM(ocp.R)))  # (N, n)
         add("QE", QE)
         add("PE", PE)
         add("RU", RU)
-        lo_u = ca.repmat(ca.DM(b.u_lower).T, N, 1) - Uw
-        hi_u = ca.repmat(ca.DM(b.u_upper).T, N, 1) - Uw
+        lo_u = ca.repmat(qp_lower.T, N, 1) - Uw
+        hi_u = ca.repmat(qp_upper.T, N, 1) - Uw
         if cfg.rate_limit is not None:  # the first input against the previously applied command
             first_n = cfg.rate_limit * cfg.period / ocp.u_scale
             lo0 = ca.fmax(lo_u[0, :], u_prev.T - first_n - Uw[0, :])
@@ -632,6 +710,9 @@ class StructuredRTI:
             add("HR", step_n - dU)
         add("A", Aj)
         add("B", Bj)
+        add("P", P)  # the Hessian's blocks: the terminal weight from the configuration, Q and R constants
+        add("WQ", ca.DM(ocp.Q))
+        add("WR", ca.DM(ocp.R))
         add("const", ca.DM([0.0, 1.0, -1.0, _HPIPM_INF, -_HPIPM_INF]))
         ZERO, ONE, MINUS, INF, NINF = (offsets["const"] + i for i in range(5))
 
@@ -639,7 +720,7 @@ class StructuredRTI:
         ngs = [0] + [nw if rate and k < N else 0 for k in range(1, N)] + [0]
         g_idx, lbx_idx, ubx_idx, lba_idx, uba_idx = [], [], [], [], []
         a_rows, a_cols, a_src = [], [], []
-        h_rows, h_cols, h_vals = [], [], []
+        h_rows, h_cols, h_src = [], [], []
         x_of: list[int | None] = []  # first column of x_k
         u_of: list[int] = []  # first column of u_k
         col = row = 0
@@ -658,7 +739,7 @@ class StructuredRTI:
                         if k == N or i == j:
                             h_rows.append(col + i)
                             h_cols.append(col + j)
-                            h_vals.append(float(ocp.P[i, j] if k == N else (ocp.Q[i] if i == j else 0.0)))
+                            h_src.append(at("P", i, j, nx) if k == N else at("WQ", i, 0, nx))
                 for _ in range(nxs[k] - nx):
                     g_idx.append(ZERO)
                     lbx_idx.append(NINF)
@@ -673,7 +754,7 @@ class StructuredRTI:
                 ubx_idx.append(at("HU", k, r_, N))
                 h_rows.append(col + i)
                 h_cols.append(col + i)
-                h_vals.append(float(ocp.R[r_]))
+                h_src.append(at("WR", r_, 0, nu))
             col += nw
         nv = col
         dyn_rows: list[int] = []  # first row of each stage's shooting constraints
@@ -725,7 +806,7 @@ class StructuredRTI:
         spA = ca.Sparsity.triplet(na, nv, a_rows, a_cols)
         a_nz = pooled[[a_src[i] for i in order]]
         spH = ca.Sparsity.triplet(nv, nv, h_rows, h_cols)
-        H = ca.DM(spH, ca.DM(np.array(h_vals)[np.lexsort((np.array(h_rows), np.array(h_cols)))]))
+        h_nz = pooled[[h_src[i] for i in np.lexsort((np.array(h_rows), np.array(h_cols)))]]
         g, lbx, ubx = pooled[g_idx], pooled[lbx_idx], pooled[ubx_idx]
         lba, uba = pooled[lba_idx], pooled[uba_idx]
         self.structure = {"N": N, "nx": nxs, "nu": [nw] * N + [0], "ng": ngs, "n_variables": nv,
@@ -733,11 +814,11 @@ class StructuredRTI:
 
         # ---------------------------------------------------------------- 6. QP solve and certificate
         a_in = [ca.MX.sym("g", nv), ca.MX.sym("a_nz", int(a_nz.numel())), ca.MX.sym("lba", na), ca.MX.sym("uba", na),
-                ca.MX.sym("lbx", nv), ca.MX.sym("ubx", nv)]
-        data = [g, a_nz, lba, uba, lbx, ubx]
+                ca.MX.sym("lbx", nv), ca.MX.sym("ubx", nv), ca.MX.sym("h_nz", spH.nnz())]
+        data = [g, a_nz, lba, uba, lbx, ubx, h_nz]
         inequality = ca.DM([float(lo != hi) for lo, hi in zip(lba_idx, uba_idx, strict=True)])
-        certificate = self._certificate(H, spA, a_in, inequality)
-        solvers = [self._certified_qp(name, mode, mu0, limit, self.hpipm_tolerance, H, spA, a_in, certificate,
+        certificate = self._certificate(spH, spA, a_in, inequality)
+        solvers = [self._certified_qp(name, mode, mu0, limit, self.hpipm_tolerance, spH, spA, a_in, certificate,
                                       self.structure)
                    for name, (mode, mu0, limit) in (("mpc_step_qp", HPIPM_FIRST), ("mpc_step_qp_retry", HPIPM_RETRY))]
         cert = self.certificate_tolerance
@@ -750,9 +831,8 @@ class StructuredRTI:
         # between stages: the QP without inequalities, one solve, no active set)
         iterations = self.active_set_iterations if lq != "none" else 0
         lo_w, hi_w = lo_u[:, w].T, hi_u[:, w].T  # (nw, N)
-        lq_args = [Aj, Bj[:, [k * nu + r_ for k in range(N) for r_ in w]], Xn - Xw[1:, :].T,
-                   ca.horzcat(QE[1:N, :].T, PE), RU[:, w].T, lo_w, hi_w]
-        lq_fn = lq_function(N, ocp.Q, ocp.R[w], ocp.P, iterations, placeholder=lq == "placeholder")
+        lq_args = [Aj, Bj, Xn - Xw[1:, :].T, ca.horzcat(QE[1:N, :].T, PE), RU.T, lo_w, hi_w, P]
+        lq_fn = lq_function(N, ocp.Q, ocp.R, iterations, placeholder=lq == "placeholder")
         z_of = np.full(nv, -1)
         for k in range(N):
             z_of[u_of[k]:u_of[k] + nw] = nx * N + k * nw + np.arange(nw)
@@ -772,7 +852,7 @@ class StructuredRTI:
         lq_in = [ca.MX.sym(f"lq_{i}", a.sparsity()) for i, a in enumerate(lq_args)]  # inside the HPIPM branch
 
         def active_set(seed: ca.MX, data_: list[ca.MX], args_: list[ca.MX], limit: int) -> tuple[ca.MX, ...]:
-            dX_, dU_, lam_, lam_u_, info_ = lq_fn(*args_, seed, limit)
+            dX_, dU_, lam_, lam_u_, info_ = lq_fn(*args_[:7], seed, limit, args_[7])
             z_ = ca.vertcat(ca.vec(dX_), ca.vec(dU_))[[int(i) for i in z_of]]
             lam_a_ = ca.vertcat(ca.vec(lam_), 0)[[int(i) for i in lam_of]]
             lam_x_ = ca.vertcat(ca.vec(lam_u_), 0)[[int(i) for i in lamx_of]]
@@ -807,11 +887,13 @@ class StructuredRTI:
         # then fails nearly always (the stress case: every such step at N = 20, all but 1 of 172 at N = 80), so
         # the robust attempt runs directly
         hpipm_hard = ca.Function("mpc_step_qp_hpipm_robust", passed + a_in + lq_in, [*second[:3], 1, second[3]])
-        self.pieces = {"inputs": ins, "linearisation": lin, "linearisation_args": [Xw[0:N, :].T, Uw.T, wind, dist],
-                       "qp": solvers[0], "qp_args": data, "lq_args": lq_args, "lq": lq_fn}
+        self.pieces = {"inputs": ins, "linearisation": lin,
+                       "linearisation_args": [Xw[0:N, :].T, Uw.T, wind, dist, alive], "qp": solvers[0],
+                       "qp_args": data, "lq_args": lq_args, "lq": lq_fn}
         if lq == "none" or self.qp_path == "hpipm+polish":
             z, primal, dual, second_, source = hpipm(*([ca.MX.zeros(nv), 0, 0] + data + lq_args))
-            return self._finish(ins, names, Xw, Uw, targets, u_ref, z, primal, dual, second_, source, x_of, u_of, w)
+            return self._finish(ins, names, Xw, Uw, targets, u_ref, z, primal, dual, second_, source, x_of, u_of, P,
+                                alive)
 
         # the first attempt: the active-set solver from the warm start's active set (the inputs of the previous
         # plan at a bound); its answer is the QP's minimiser when certified, HPIPM runs only when it is not
@@ -823,41 +905,53 @@ class StructuredRTI:
             "mpc_step_qp_solve", keep_lq, hpipm_hard if iterations else hpipm)(
             use_lq, z_lq, primal_lq, dual_lq, *data, *lq_args)
         source = ca.if_else(ca.logic_and(use_lq, interior), 3, source)  # the interior-point phase answered
-        return self._finish(ins, names, Xw, Uw, targets, u_ref, z, primal, dual, second_, source, x_of, u_of, w)
+        return self._finish(ins, names, Xw, Uw, targets, u_ref, z, primal, dual, second_, source, x_of, u_of, P,
+                            alive)
+
+    def _masked_linearization(self) -> ca.Function:
+        """The OCP's stage linearisation with the rotors' ``alive`` mask (n) applied to B's columns inside the
+        stage Function (a failed rotor is no authority): no product over the mapped (nx, n N) result."""
+        f = self.ocp.stage_linearization
+        x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u_normalised", self.nu)
+        wind, dist, alive = ca.SX.sym("wind", 3), ca.SX.sym("disturbance", 6), ca.SX.sym("alive", self.nu)
+        x_next, A, B = f(x, u, wind, dist)
+        return ca.Function("mpc_stage_linearization_masked", [x, u, wind, dist, alive],
+                           [x_next, A, B * ca.repmat(alive.T, self.nx, 1)],
+                           ["x", "u_normalised", "wind", "disturbance", "alive"], ["x_next", "A", "B"], {"cse": True})
 
     def _finish(self, ins: list[ca.MX], names: list[str], Xw: ca.MX, Uw: ca.MX, targets: ca.MX, u_ref: ca.MX,
                 z: ca.MX, primal: ca.MX, dual: ca.MX, second: ca.MX, source: ca.MX, x_of: list[int | None],
-                u_of: list[int], w: list[int]) -> ca.Function:
+                u_of: list[int], P: ca.MX, alive: ca.MX) -> ca.Function:
         """Step 7 of :meth:`build_function`: the full step from the QP's answer ``z`` (``second``: HPIPM's robust
         mode ran; ``source``: 0 HPIPM's answer, 1 the active-set solver's, 2 HPIPM's polished by it, 3 the
-        Riccati solver's interior-point phase polished by its active-set method), its cost and ``info``; the
-        Function."""
+        Riccati solver's interior-point phase polished by its active-set method), its cost (``P``: the terminal
+        weight) and ``info``; the Function. A failed rotor's input (``alive`` 0) is exactly zero."""
         ocp, N, nx, nu = self.ocp, self.N, self.nx, self.nu
         nv = int(z.numel())
         # ---------------------------------------------------------------- 7. the full step and its cost
         zp = ca.vertcat(z, 0)
         zero = int(nv)
         dX_idx = [zero] * nx + [x_of[k] + i for k in range(1, N + 1) for i in range(nx)]  # type: ignore[operator]
-        dU_idx = [u_of[k] + w.index(i) if i in w else zero for k in range(N) for i in range(nu)]
+        dU_idx = [u_of[k] + i for k in range(N) for i in range(nu)]
         X_new = ca.vec(Xw.T) + zp[dX_idx]
-        U_new = ca.vec(Uw.T) + zp[dU_idx]
+        U_new = (ca.vec(Uw.T) + zp[dU_idx]) * ca.repmat(alive, N, 1)
         e = ca.reshape(X_new, nx, N + 1).T - targets
         du = ca.reshape(U_new, nu, N).T - u_ref
         cost = ca.sum1(ca.mtimes(e[0:N, :] ** 2, ca.DM(ocp.Q))) + ca.sum1(ca.mtimes(du**2, ca.DM(ocp.R))) \
-            + ca.mtimes([e[N, :], ca.DM(ocp.P), e[N, :].T])
+            + ca.mtimes([e[N, :], P, e[N, :].T])
         finite = ca.fabs(ca.sum1(z) + cost) < ca.inf
         info = ca.vertcat(primal, dual, cost, finite, second, source)
         return ca.Function("mpc_step", ins, [X_new, U_new, info], names, ["X", "U", "info"])
 
     @staticmethod
-    def _certificate(H: ca.DM, spA: ca.Sparsity, args: list[ca.MX], inequality: ca.DM) -> ca.Function:
-        """(z, lam_a, lam_x, g, a nonzeros, lba, uba, lbx, ubx) -> (primal residual, dual residual): the KKT
+    def _certificate(spH: ca.Sparsity, spA: ca.Sparsity, args: list[ca.MX], inequality: ca.DM) -> ca.Function:
+        """(z, lam_a, lam_x, g, a nonzeros, lba, uba, lbx, ubx, h nonzeros) -> (primal residual, dual residual): the KKT
         certificate of a QP answer with its multipliers (CasADi's convention: lam > 0 at an upper bound, < 0 at a
         lower one; H z + g + A' lam_a + lam_x = 0), in the QP's own units."""
-        g, a_nz, lba, uba, lbx, ubx = args
+        g, a_nz, lba, uba, lbx, ubx, h_nz = args
         nv, na = spA.size2(), spA.size1()
         z, lam_a, lam_x = ca.MX.sym("z", nv), ca.MX.sym("lam_a", na), ca.MX.sym("lam_x", nv)
-        a = ca.MX(spA, a_nz)
+        a, H = ca.MX(spA, a_nz), ca.MX(spH, h_nz)
         # (each term its own reduction, and a' lam_a as the row lam_a' a: no copy or transpose of A in C)
         Az = ca.mtimes(a, z)
         primal = ca.fmax(ca.fmax(ca.mmax(lba - Az), ca.mmax(Az - uba)),
@@ -869,19 +963,19 @@ class StructuredRTI:
         return ca.Function("mpc_step_qp_certificate", [z, lam_a, lam_x, *args], [primal, dual])
 
     @staticmethod
-    def _certified_qp(name: str, mode: str, mu0: float, limit: int, tol: float, H: ca.DM, spA: ca.Sparsity,
+    def _certified_qp(name: str, mode: str, mu0: float, limit: int, tol: float, spH: ca.Sparsity, spA: ca.Sparsity,
                       args: list[ca.MX], certificate: ca.Function, structure: dict[str, Any]) -> ca.Function:
-        """(g, a nonzeros, lba, uba, lbx, ubx) -> (z, primal residual, dual residual): HPIPM with ``mode``,
+        """(g, a nonzeros, lba, uba, lbx, ubx, h nonzeros) -> (z, primal residual, dual residual): HPIPM with ``mode``,
         ``mu0`` and iteration ``limit``, and the KKT ``certificate`` (:meth:`_certificate`) of its answer."""
         use_private_hpipm_plugin()
-        conic = ca.conic(name + "_hpipm", "hpipm", {"h": H.sparsity(), "a": spA}, {
+        conic = ca.conic(name + "_hpipm", "hpipm", {"h": spH, "a": spA}, {
             "N": structure["N"], "nx": structure["nx"], "nu": structure["nu"], "ng": structure["ng"],
             "inf": _HPIPM_INF, "error_on_fail": False,
             "hpipm": {"mode": mode, "iter_max": limit, "mu0": mu0, "res_g_max": tol, "res_b_max": tol,
                       "res_d_max": tol, "res_m_max": tol},
         })
-        g, a_nz, lba, uba, lbx, ubx = args
-        sol = conic(h=H, g=g, a=ca.MX(spA, a_nz), lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        g, a_nz, lba, uba, lbx, ubx, h_nz = args
+        sol = conic(h=ca.MX(spH, h_nz), g=g, a=ca.MX(spA, a_nz), lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         # every output is requested: CasADi 3.8's hpipm interface writes them all (a NULL output crashes)
         z, lam_a, lam_x, qp_cost = sol["x"], sol["lam_a"], sol["lam_x"], sol["cost"]
         primal, dual = certificate(z, lam_a, lam_x, *args)

@@ -6,7 +6,8 @@ The replacements form a schedule built with the controller, before the flight: o
 failed rotors (every single loss when a detector decides, the told sequence with an oracle). Each is built
 about the core's post-failure trim (:attr:`mrctrl.capability.Capability.flight_trim`): the LQR's gains, the
 SE(3) law's force axis and the NMPC's model are ready when the failure comes, and the switch itself costs
-nothing."""
+nothing. The NMPCs of the damaged vehicle share the healthy one's compiled step, each with its own configuration
+(:meth:`controllers.mpc.nmpc.NMPC.for_failed_rotors`)."""
 
 from __future__ import annotations
 

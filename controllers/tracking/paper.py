@@ -54,7 +54,9 @@ def paper_section(out_dir: Path, progress: bool = True, airframe: Airframe | Non
               "to the one built about the analysis' post-failure equilibrium "
               "(`Capability.flight_trim`: the least-tilted static hover, its attitude and rotor speeds): the LQR "
               "linearised there (one gain per loss, computed before the flight), SE(3) turning the hover force's "
-              "body axis along the demanded force, the NMPC predicting about that trim with the rotor removed.", "",
+              "body axis along the demanded force, the NMPC predicting about that trim with the rotor removed. The "
+              "NMPC switches by parameters: the working rotors, bounds, terminal weight and trim targets are an input "
+              "of its one compiled step (`NMPC.for_failed_rotors`), so no loss builds code.", "",
               f"Each certified loss of {af.name!r} is flown: {s['trajectory']} {s['duration_s']:g} s, the rotor "
               f"stops at {s['failure_time_s']:g} s, the controller is told {1000 * s['detection_delay_s']:.0f} ms "
               f"later, {s['gust']} turbulence, seed {s['seeds'][0]}, on the ideal plant (the controllers' own model) "

@@ -324,7 +324,7 @@ class TrackingScenario:
         """The controller of this scenario, tracking ``reference``: the one for the airframe, wrapped in a
         :class:`~controllers.tracking.failover.FailoverController` when rotor failures are told to it (a
         controller per told failure set) or when a detector decides (a controller per single loss, built now:
-        the gain schedule)."""
+        the gain schedule; the NMPC's share its compiled step, :meth:`~controllers.mpc.nmpc.NMPC.for_failed_rotors`)."""
         from ..failure_detection import FailureDetector
         from .failover import FailoverController
 
@@ -345,8 +345,9 @@ class TrackingScenario:
         schedule, notes = {}, []
         for key in dict.fromkeys(sets):
             damaged = self.airframe.with_failed_rotors(list(key))
-            try:
-                schedule[key] = self._controller_for(damaged, reference)
+            try:  # the NMPC of the damaged vehicle runs the healthy one's compiled step, configured for the loss
+                schedule[key] = healthy.for_failed_rotors(list(key)) if isinstance(healthy, NMPC) else \
+                    self._controller_for(damaged, reference)
             except MrctrlError as exc:
                 if detect and not any(ev.index in key for ev in self.failures):
                     continue  # a loss that does not happen in this run: nothing to say
