@@ -35,8 +35,10 @@ published only if it is a complete shared library that loads and exports the Fun
 signature; otherwise nothing is published and, as after a timeout, the compiler is not used again in this
 process. If the cache folder cannot be created or written (read-only, unwritable ``$HOME``, a path under a
 regular file, disk full), entries go to a private temporary folder for this process (removed at exit).
-Several processes building the same entry at once (pytest-xdist, Dask workers) each build, publish by
-rename and end with a working Function; the last manifest wins and every published library is complete.
+Several processes missing the same entry at once (pytest-xdist, Dask workers) build it once: the builder holds
+``.<name>_<key>.lock`` in the cache folder (``flock``), the others wait for it and then load its entry (where
+locks are not available each builds, publishes by rename and ends with a working Function; the last manifest
+wins and every published library is complete).
 
 Environment variables:
 
@@ -50,13 +52,14 @@ Environment variables:
 The folder also holds ``private-hpipm-<key>/``, the NMPC's renamed copies of HPIPM and BLASFEO
 (:mod:`mrctrl.private_hpipm`).
 
-Files of earlier cache layouts and temporary files left by killed processes (``.*.tmp``) are ignored; delete
-the folder to reclaim the space.
+Files of earlier cache layouts, build locks left by killed processes (``.*.lock``) and their temporary files
+(``.*.tmp``) are ignored; delete the folder to reclaim the space.
 """
 
 from __future__ import annotations
 
 import atexit
+import contextlib
 import datetime
 import hashlib
 import json
@@ -71,8 +74,13 @@ import sys
 import tempfile
 import threading
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not on Windows: builds are then not serialised between processes
+    fcntl = None  # type: ignore[assignment]
 
 import casadi as ca
 
@@ -237,7 +245,20 @@ def _compile(f: ca.Function, flags: tuple[str, ...], cc: str, timeout: float | N
             if g is not None:
                 return g
 
-    # miss (or a bad entry, evicted): build once in a private folder, check, publish, load
+    # miss (or a bad entry, evicted): build once, in one process at a time (the others wait, then load it)
+    with _build_lock(shared, stem):
+        if shared is not None:
+            g = _load_entry(shared, name, key, f, notes)
+            if g is not None:
+                return g
+        return _build(f, gen, patch, cc, flags, timeout, notes, shared, shared_problem, stem, key)
+
+
+def _build(f: ca.Function, gen: ca.CodeGenerator, patch: Callable[[str], str] | None, cc: str,
+           flags: tuple[str, ...], timeout: float | None, notes: list[str], shared: Path | None,
+           shared_problem: str, stem: str, key: str) -> ca.Function:
+    """The miss of :func:`_compile`: build in a private folder, check, publish, load."""
+    name = f.name()
     try:
         with tempfile.TemporaryDirectory(prefix="mrctrl-build-") as tmp:
             src = gen.generate(tmp + os.sep)
@@ -302,6 +323,36 @@ def _compile(f: ca.Function, flags: tuple[str, ...], cc: str, timeout: float | N
         notes.append(f"cannot load the freshly built {lib} ({_short(exc)}): evicted, using the uncompiled "
                      f"function {name}")
         return f
+
+
+@contextlib.contextmanager
+def _build_lock(folder: Path | None, stem: str) -> Iterator[None]:
+    """Hold ``folder/.<stem>.lock`` (``flock``, exclusive) while the entry is built, so that processes missing the
+    same entry at once (pytest-xdist workers, Dask workers) compile it once; removed when done (a process that
+    waited on it re-checks the entry, and at worst a late one builds again, as without the lock). No lock (and
+    no wait) where the folder or ``fcntl`` is not available."""
+    if folder is None or fcntl is None:
+        yield
+        return
+    path = folder / f".{stem}.lock"
+    try:
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
+    except OSError:
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:
+            pass  # a file system without locks: build anyway
+        yield
+    finally:
+        try:  # the entry is two files: the lock goes (if it is still this one), then is released
+            if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                os.unlink(path)
+        except OSError:
+            pass
+        os.close(fd)
 
 
 def _reason(exc: OSError) -> str:

@@ -448,15 +448,16 @@ def test_compiler_writing_a_truncated_library_publishes_nothing_and_does_not_cra
 
 @needs_cc
 @posix_only
-def test_concurrent_builders_of_one_entry_all_succeed(tmp_path, fresh_codegen):
+def test_concurrent_missers_of_one_entry_build_it_once(tmp_path, fresh_codegen):
+    """Three processes missing the same entry at once: one compiles (holding the entry's build lock), the others
+    wait and load its entry; all end with the compiled Function and the cache holds one consistent entry."""
     log = tmp_path / "cc.log"
-    # a compiler that waits (at most 5 s) until all three processes run it: all miss and build the same entry
-    barrier = (f'echo run >> "{log}"\ni=0\n'
-               f'while [ "$(wc -l < "{log}")" -lt 3 ] && [ $i -lt 100 ]; do sleep 0.05; i=$((i+1)); done\n')
-    cc = fake_compiler(tmp_path, barrier + f'exec "{GCC}" "$@"\n')
+    # a slow compiler (2 s), so that the three processes overlap: without the lock each would run it
+    cc = fake_compiler(tmp_path, f'echo run >> "{log}"\nsleep 2\nexec "{GCC}" "$@"\n')
     children = [start_child(CC=cc) for _ in range(3)]
     results = [finish_child(child) for child in children]
     assert [r["class"] for r in results] == ["External"] * 3
     assert all(not r["warnings"] for r in results), results
-    assert log.read_text().count("run") >= 2  # they did overlap
+    assert log.read_text().count("run") == 1
+    assert not list(fresh_codegen.glob(".*.lock"))  # the lock went with the build
     assert_consistent(fresh_codegen)
