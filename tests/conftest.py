@@ -48,11 +48,24 @@ def dask_client():
 
 
 @pytest.fixture(scope="session")
-def paper_dir(tmp_path_factory):
+def paper_dir(tmp_path_factory, worker_id):
     """`mrctrl paper --out DIR` run once for the session: the end-to-end test of the paper and the checks of
-    its sections' files share it (each run takes a minute or more)."""
+    its sections' files share it (each run takes a minute or more). Under pytest-xdist the workers share one
+    run: the first builds it under a lock in the session's common temporary folder, the others wait and read it."""
+    import fcntl
+
     from mrctrl.cli import main
 
-    out = tmp_path_factory.mktemp("paper") / "paper"
-    assert main(["paper", "--out", str(out), "--quiet"]) == 0
+    if worker_id == "master":
+        out = tmp_path_factory.mktemp("paper") / "paper"
+        assert main(["paper", "--out", str(out), "--quiet"]) == 0
+        return out
+    root = tmp_path_factory.getbasetemp().parent  # common to the session's workers
+    out, done = root / "paper" / "paper", root / "paper.done"
+    with open(root / "paper.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            out.parent.mkdir(exist_ok=True)
+            assert main(["paper", "--out", str(out), "--quiet"]) == 0
+            done.write_text("ok")
     return out
