@@ -1,18 +1,18 @@
 """Figures of a tilt sweep (PNG, matplotlib's object API on the Agg canvas: no GUI, no global state).
 
-=========================== ========================================================================
-file                        content
-=========================== ========================================================================
-``force_maps.png``          Fig. 5 analogue: max force along +X, +Y, +Z against gamma, unconstrained
-                            (solid) and at zero moment with the weight supported (dashed), per scheme
-``torque_maps.png``         Fig. 6 analogue: max torque about X, Y, Z, unconstrained and decoupled
-``lateral_authority.png``   the smallest zero-moment lateral force / weight against gamma (log scale)
+============================ ========================================================================
+file                         content
+============================ ========================================================================
+``force_maps.png``           Fig. 5 analogue: max force along +X, +Y, +Z against gamma, unconstrained
+                             (solid) and at zero moment with the weight supported (dashed), per scheme
+``torque_maps.png``          Fig. 6 analogue: max torque about X, Y, Z, unconstrained and decoupled
+``lateral_authority.png``    the smallest zero-moment lateral force / weight against gamma (log scale)
 ``zero_moment_polytope.png`` volume of the zero-moment force polytope (and of the force zonotope)
-                            against gamma, and its section at hover (Fz = m g) in the Fx-Fy plane
+                             against gamma, and its section at hover (Fz = m g) in the Fx-Fy plane
 ``force_ellipsoids_<s>.png`` Fig. 7 analogue: force ellipsoid inside the exact force zonotope, with the
-                            zero-moment force polytope, per angle
-``torque_ellipsoids.png``   Fig. 8 analogue: torque ellipsoid inside the exact torque zonotope
-=========================== ========================================================================
+                             zero-moment force polytope, per angle
+``torque_ellipsoids.png``    Fig. 8 analogue: torque ellipsoid inside the exact torque zonotope
+============================ ========================================================================
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 Each design is built by the factory with its own defaults, ``factory(tilt_deg=g, scheme=s)`` (plus
 ``configuration=c`` for the radial scheme), and analysed by :func:`analysis.controllability`.
 
-Scheme names
+Scheme names::
+
     ``"radial"``          the paper's eq. 9 tilt with the sweep's ``configuration`` (default ``"inward"``,
                           CR of eq. 11: the paper's analysed case);
     ``"radial-inward"``,

@@ -23,6 +23,7 @@ Attitude law (in B)
 
 Which law, and the rule that decides (``mode="auto"``): the core's actuation verdict
 (:attr:`mrctrl.capability.Capability.full_pose`)
+
     * **full pose** when the airframe is fully actuated (rank 6 *and* lateral authority above the verdict's
       threshold, e.g. a tangentially tilted hexarotor). The desired attitude is the reference's (level at the
       reference yaw for every reference of :mod:`mrctrl.references`), ``w_d`` its body rates (``w_d_dot``
@@ -47,6 +48,7 @@ Which law, and the rule that decides (``mode="auto"``): the core's actuation ver
       ``w_d_dot`` are the rate and acceleration of the feed-forward part of ``R_d`` (built from the reference
       alone, without the feedback terms, so no noise is differentiated), by central differences of the
       reference over +-``period``.
+
     ``mode="full_pose"`` or ``"thrust_vectoring"`` forces one of them (``full_pose`` needs rank 6).
 
 Allocation: :func:`controllers.common.default_allocator` (the exact, loop-safe QP allocator) by default.

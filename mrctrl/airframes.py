@@ -3,16 +3,16 @@
 Each motor is placed by its heading angle a (deg clockwise from the nose, as in the PX4/ArduPilot
 motor tables); the paper's arm angle is chi = 90 deg - a (CCW from the right arm, eq. 8).
 
-======== ============================================================================================
-preset   motors (number: position, spin)
-======== ============================================================================================
-hexa_x   1 right CW, 2 left CCW, 3 front-left CW, 4 rear-right CCW, 5 front-right CCW, 6 rear-left CW
+========= ============================================================================================
+preset    motors (number: position, spin)
+========= ============================================================================================
+hexa_x    1 right CW, 2 left CCW, 3 front-left CW, 4 rear-right CCW, 5 front-right CCW, 6 rear-left CW
 hexa_plus 1 front CW, 2 rear CCW, 3 rear-left CW, 4 front-right CCW, 5 front-left CCW, 6 rear-right CW
-quad_x   1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW
+quad_x    1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW
 quad_plus 1 right CCW, 2 left CCW, 3 front CW, 4 rear CW
-octo_x   1 front-right(22.5) CW, 2 rear-left CW, 3 right-front(67.5) CCW, 4 rear-right CCW,
-         5 front-left(-22.5) CCW, 6 left-rear(-112.5) CCW, 7 left-front(-67.5) CW, 8 right-rear(112.5) CW
-======== ============================================================================================
+octo_x    1 front-right(22.5) CW, 2 rear-left CW, 3 right-front(67.5) CCW, 4 rear-right CCW,
+          5 front-left(-22.5) CCW, 6 left-rear(-112.5) CCW, 7 left-front(-67.5) CW, 8 right-rear(112.5) CW
+========= ============================================================================================
 
 Default vehicle parameters (all presets share them unless overridden) and their provenance
 ---------------------------------------------------------------------------------------------

@@ -4,8 +4,7 @@ each rotor (:func:`ground_effect_factor`), and the touchdown rules that tell a l
 
 Frames and signs: :mod:`mrctrl.conventions` (E Z up, B FLU). Units: SI.
 
-Contact (a compliant contact model, as in MuJoCo's soft constraints or Gazebo's ODE contacts; unilateral, so the
-ground only pushes)
+Contact: compliant and unilateral (the ground only pushes), as MuJoCo's soft constraints or Gazebo's ODE contacts
     The vehicle touches the ground at its feet: one under each rotor hub, at ``(p_x, p_y, -gear_height)`` in B
     (``p`` the hub position from the centre of gravity). A foot at depth ``delta = -(height of the foot above the
     plane) > 0`` with vertical velocity ``v_z`` gets the normal force

@@ -1,7 +1,8 @@
 """The symbolic model: movement matrix E_B and Newton-Euler dynamics in the hybrid frame, as named
 ``casadi.Function`` objects that every consumer (linearisation, allocation, MPC, simulation) calls.
 
-Physics (eqs. 4-7 of the paper, hybrid frame: translation in E, rotation in B)
+Physics (eqs. 4-7 of the paper, hybrid frame: translation in E, rotation in B)::
+
     xi_dot      = v                                                    (E)
     m v_dot     = R (E_f u + F_drag) + m (0, 0, -g) + F_ext            (E)
     I w_dot     = E_tau u - w x (I w) + tau_gyro + tau_ext             (B)

@@ -2,9 +2,11 @@
 take-off, landing and a mission (take-off, figure-eight, landing) from and to the ground (:mod:`mrctrl.ground`).
 
 Each reference is a frozen, validated dataclass with a ``name`` and
-    ``sample(t)`` -> :class:`ReferenceSample` for t scalar or (N,) [s]: always 2-D arrays, (N, 3) per
-        signal (N = 1 for a scalar t);
-    ``at(t)`` -> :class:`ReferencePoint` for one time: 1-D arrays, (3,) per signal.
+
+* ``sample(t)`` -> :class:`ReferenceSample` for t scalar or (N,) [s]: always 2-D arrays, (N, 3) per
+  signal (N = 1 for a scalar t);
+* ``at(t)`` -> :class:`ReferencePoint` for one time: 1-D arrays, (3,) per signal.
+
 Signals: position [m], velocity [m/s], acceleration [m/s^2] in E; ZYX Euler angles [roll, pitch, yaw]
 [rad] and their time derivatives [rad/s]. Velocities and accelerations are the exact analytic derivatives.
 Every reference here keeps the attitude level (roll = pitch = 0) at a constant yaw, so the Euler rates

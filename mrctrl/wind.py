@@ -13,9 +13,11 @@ Dryden turbulence (MIL-F-8785C, MIL-HDBK-1797, low-altitude model, h < 1000 ft)
     Scale lengths: L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2.
     Both formulas take h in feet (the ratio is dimensionless, the length comes out in feet); the code
     converts the altitude from metres (1 ft = 0.3048 m, 1 kt = 1852/3600 m/s) and returns SI values.
-    Spectra (one-sided, temporal frequency omega [rad/s], T = L / V):
+    Spectra (one-sided, temporal frequency omega [rad/s], T = L / V)::
+
         Phi_u(omega) = 2 sigma_u^2 T / pi / (1 + (T omega)^2)
         Phi_{v,w}(omega) = sigma^2 T / pi (1 + 3 (T omega)^2) / (1 + (T omega)^2)^2
+
     each integrating to sigma^2 over omega in [0, inf).
 
     Frozen turbulence (Taylor's hypothesis): the spatial field is carried past the vehicle at the speed
@@ -571,6 +573,7 @@ def parse_wind_spec(spec: str, seed: int = 0) -> WindField:
         ``none``; ``steady:VX,VY,VZ``; ``1cos:AMPLITUDE,DURATION,START[,DX,DY,DZ]`` (+X when the
         direction is omitted); ``dryden:light|moderate|severe[,ALTITUDE[,AIRSPEED]]`` (defaults 10 m and
         the nominal convection speed, see :class:`DrydenTurbulence`).
+
     The k-th ``dryden`` token (k = 0, 1, ...) is seeded with ``seed + k``. Example: ``1cos:3,2,1+dryden:light``.
     One token gives that field, several a :class:`CompositeWind`. Raises InputError naming the bad token.
     """

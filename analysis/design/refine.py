@@ -18,7 +18,7 @@ Two methods:
     One smooth nonlinear program solved by IPOPT with exact derivatives from the **symbolic** movement matrix
     E_B(alpha, beta) (:func:`mrctrl.geometry.rotor_axis_from_angles` and
     :func:`mrctrl.geometry.movement_matrix_from_geometry` on CasADi symbols). The LP-defined quantities are
-    lifted into it exactly: "lateral authority >= a" is the existence of commands v_+x, v_-x, v_+y, v_-y in the
+    lifted into it exactly: "lateral authority >= a" is the existence of commands ``v_+x, v_-x, v_+y, v_-y`` in the
     box with ``A v = (+-a, 0, 1, 0, 0, 0)`` (scaled units: forces / weight); "loss of rotor i survived" is the
     existence of a command with rotor i stopped, every other rotor at least ``STRICT_MARGIN`` inside its limits,
     zero moment and ``|A_f w| = 1`` (a static hover strictly inside the limits at some attitude, as

@@ -32,7 +32,7 @@ Example::
 Modules: ``problem`` (scaling, regularisation, priorities), ``exact`` (the formulation of the fast path, huge
 requests), ``backends``, ``base``, ``qp``, ``baselines``,
 ``results`` (status table), ``failures``, ``paper`` (the ``mrctrl paper`` section); the command
-``mrctrl allocate`` is :mod:`mrctrl.cli.allocate`. Measured speed and exactness: ``bench/README.md``
+``mrctrl allocate`` is ``mrctrl.cli.allocate``. Measured speed and exactness: ``bench/README.md``
 (section "Allocation").
 """
 

@@ -1,5 +1,7 @@
 """The QP allocator: rotor limits, slew limits, priorities and rotor failures, instead of E_B^-1 (eq. 17).
 
+::
+
     minimise   || W (E_B u - w) ||^2 + eps || u - u_pref ||^2     s.t.  u_min <= u <= u_max
                                                                          |u - u_previous| <= slew_rate
     (eps -> 0+ by default: the exact least-squares optimum, ties broken towards u_pref)

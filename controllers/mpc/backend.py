@@ -18,7 +18,7 @@ class SolveInputs:
         x0: (12,) measured Euler state (the initial-state constraint).
         X_guess: (N+1, 12) warm start of the states (row 0 equals x0).
         U_guess: (N, n) warm start of the normalised inputs u / u_max.
-        refs: (N+1, 12) target states (the disturbance-consistent reference, :mod:`controllers.mpc.target`).
+        refs: (N+1, 12) target states (the disturbance-consistent reference, :mod:`controllers.targets`).
         u_ref: (N, n) normalised target inputs (the hover trim for a reference at rest without disturbance).
         disturbance: (6,) [F_ext in E (N), tau_ext in B (N m)].
         wind: (3,) air velocity in E [m/s] assumed by the prediction.

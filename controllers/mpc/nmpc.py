@@ -257,7 +257,7 @@ class NMPC:
 
     def target_trajectory(self, t: float, disturbance: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """The targets the cost tracks at time ``t`` [s]: Euler states (N+1, 12) and inputs omega^2 (N, n)
-        [rad^2/s^2], for ``disturbance`` (6,) or the observer's current estimate (see :mod:`.target`)."""
+        [rad^2/s^2], for ``disturbance`` (6,) or the observer's current estimate (see :mod:`controllers.targets`)."""
         refs, acc = self.ocp.reference_trajectory(self._reference, float(t))
         states, u_n = self._target(refs, acc, self._disturbance(disturbance))
         return states, u_n * self.ocp.u_scale

@@ -17,12 +17,12 @@ Restoration_Failed                          INFEASIBLE     -              -
 Invalid_Number_Detected, Diverging_Iterates NUMERICAL_ERR. NUMERICAL_ERR. -
 Search_Direction_Becomes_Too_Small          SOLVER_FAILED  SOLVER_FAILED  -
 fatrop -1 (exception inside the solver)     -              -              SOLVER_FAILED
-anything else                               by CasADi's ``unified_return_status``: SOLVER_RET_SUCCESS ->
-                                            SUCCESS, SOLVER_RET_LIMITED -> MAX_ITERATIONS,
-                                            SOLVER_RET_NAN -> NUMERICAL_ERROR, SOLVER_RET_INFEASIBLE ->
-                                            INFEASIBLE, otherwise SOLVER_FAILED
+anything else                               unified (*)    unified (*)    unified (*)
 an exception raised by the solver call      SOLVER_FAILED  SOLVER_FAILED  SOLVER_FAILED
 =========================================== ============== ============== ==========================
+
+(*) by CasADi's ``unified_return_status``: SOLVER_RET_SUCCESS -> SUCCESS, SOLVER_RET_LIMITED -> MAX_ITERATIONS,
+SOLVER_RET_NAN -> NUMERICAL_ERROR, SOLVER_RET_INFEASIBLE -> INFEASIBLE, otherwise SOLVER_FAILED.
 
 The compiled real-time iteration (solver ``"fast"``, :mod:`controllers.mpc.step`) solves one sparse OCP QP
 per step inside a compiled CasADi Function, first by the Riccati active-set solver

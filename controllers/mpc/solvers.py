@@ -7,9 +7,9 @@ name       what it is                                                           
 fast       real-time iteration: one Gauss-Newton SQP step per control step, the whole     yes       linear
            step (reference, targets, shift, linearisation, QP, solve, certificate) one
            compiled CasADi Function called once through ``Function.buffer()``; the
-           sparse OCP QP solved on the stage structure by a Riccati active-set method over
-           the rotor limits, by HPIPM (Riccati interior point) when that answer is not
-           certified (:mod:`controllers.mpc.step`). ``"rti"`` is an alias.
+           sparse OCP QP solved on the stage structure by a Riccati active-set method
+           over the rotor limits, by HPIPM (Riccati interior point) when that answer is
+           not certified (:mod:`controllers.mpc.step`). ``"rti"`` is an alias.
 rti-dense  the same iterate from Python: linearisation compiled, the QP condensed by an   yes       quadratic
            O(N^2) numpy recursion and solved by DAQP (exact dual active set) warm-started           (QP: cubic)
            with the previous active set (:mod:`controllers.mpc.rti`); the independent

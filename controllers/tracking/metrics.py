@@ -1,5 +1,7 @@
 """Closed-loop metrics users compare (:class:`TrackingMetrics`, written to ``metrics.json``).
 
+::
+
     position_rmse [m], max_position_error [m]: |p - p_ref| over every plant sample;
     attitude_rmse [rad], max_attitude_error [rad]: the rotation angle of R_target^T R (frame independent) over
         every plant sample, against the attitude the controllers target
@@ -56,6 +58,7 @@ METRIC_UNITS: dict[str, str] = {
     "detection_time": "s", "false_detections": "count", "rotor_rate_rms": "1/s", "rotor_oscillation_hz": "Hz",
     "reference_attitude_rmse": "rad", "max_reference_attitude_error": "rad",
 }
+"""The unit of every metric of :class:`TrackingMetrics` (and of ``metrics.json``), by name ("1": a fraction)."""
 TIMING_METRICS: frozenset[str] = frozenset({"solve_time_median", "solve_time_p95", "solve_time_p99", "solve_time_max",
                                             "step_wall_time_median", "step_wall_time_p99"})
 """The metrics that are timings of this machine (they differ between two runs of the same scenario; every other

@@ -7,8 +7,10 @@ Thrust
     :attr:`mrctrl.capability.Capability.verdict`, which weighs the rank with the authority left within the
     rotor limits.
 
-Force-moment coupling (Michieletto, Ryll & Franchi, "Fundamental actuation properties of multirotors:
-force-moment decoupling and fail-safe robustness", IEEE T-RO 34(3), 2018)
+Force-moment coupling
+    After Michieletto, Ryll & Franchi, "Fundamental actuation properties of multirotors: force-moment
+    decoupling and fail-safe robustness", IEEE T-RO 34(3), 2018.
+
     The force that can be changed without any moment is the subspace ``D = F ker(M)``. Relative to the
     forces the platform can produce at all, ``Im F``, the platform is
 
