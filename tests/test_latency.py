@@ -171,7 +171,8 @@ def test_latency_compensation_helps_every_controller_on_a_laggy_plant():
 
 
 def test_the_readme_heavy_lag_claims():
-    """README, "When the plant is not the controller's model": on heavy_lag.toml (its plant block) SE(3) without
+    """docs/guide/plant.md (the README's "When the plant is not the controller's model" before the docs site):
+    on heavy_lag.toml (its plant block) SE(3) without
     the predictor crashes at about 2 s with and without the rotor failure (issue 21, item 5: the latency, not the
     loss, takes it down), and with the predictor it holds the loss within a few centimetres."""
     import re
@@ -180,8 +181,8 @@ def test_the_readme_heavy_lag_claims():
     from controllers.tracking import run_scenario
     from mrctrl.plant import load_plant, parse_fail_rotor
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = re.search(r"```toml\n(# heavy_lag\.toml\n.*?)```", readme, flags=re.S).group(1)
+    page = (Path(__file__).resolve().parents[1] / "docs" / "guide" / "plant.md").read_text()
+    block = re.search(r"```toml\n(# heavy_lag\.toml\n.*?)```", page, flags=re.S).group(1)
     import tempfile
 
     with tempfile.TemporaryDirectory() as folder:

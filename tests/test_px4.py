@@ -554,13 +554,16 @@ assert abs(E_back - E).max() <= 1e-12 * abs(E).max()
 
 
 def _readme_px4_examples():
-    readme = (ROOT / "README.md").read_text()
-    return [b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if "write_px4_params" in b]
+    """The python blocks of README.md and of the docs' Markdown pages that write a PX4 file named as above."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*/*.md")), *sorted((ROOT / "docs").glob("*.md"))]
+    return [b for page in pages for b in re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)
+            if "write_px4_params" in b and "hexa_x_tilted.params" in b]
 
 
 @pytest.mark.parametrize("block", [README_EXAMPLE, *_readme_px4_examples()])
 def test_readme_example_runs(tmp_path, monkeypatch, block):
-    """The example of the README's PX4 section (and any README.md block using write_px4_params) runs."""
+    """The example of the PX4 page (docs/guide/px4.md, the README's PX4 section before the docs site) and any
+    README or docs block writing hexa_x_tilted.params runs."""
     monkeypatch.chdir(tmp_path)
     exec(compile(block, "<README PX4 example>", "exec"), {})
     assert (tmp_path / "hexa_x_tilted.params").is_file()
