@@ -101,6 +101,7 @@ sphinx_gallery_conf = {
 html_theme = "pydata_sphinx_theme"
 html_title = f"mrctrl {release}"
 html_static_path = ["_static"]
+html_css_files = ["mrctrl.css"]
 html_theme_options = {
     "navigation_with_keys": False,
     "header_links_before_dropdown": 6,

@@ -426,7 +426,7 @@ def _module_page(name: str, public: dict[str, str]) -> str:
             exclude.append(item)
             role = "class" if inspect.isclass(obj) else "func" if inspect.isroutine(obj) else "data"
             elsewhere.append(f":{role}:`{home}`")
-    lines = [f"``{name}``", "=" * (len(name) + 4), ""]
+    lines = [f"``{name}``", "=" * (len(name) + 4), "", "Units, frames and signs: :doc:`/conventions`.", ""]
     if name in public.values():
         # the module shares its name with a function it exports (analysis.sweep.sweep is analysis.sweep):
         # its page indexes the members one by one, not the module
