@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import pkgutil
@@ -378,7 +379,8 @@ def public_bases(app: Sphinx, name: str, obj: Any, options: Any, bases: list[typ
             i += 1
 
 
-def all_modules() -> list[str]:
+@functools.lru_cache(maxsize=1)
+def all_modules() -> tuple[str, ...]:
     """Every importable module of the three packages, sorted, the skipped ones aside."""
     names = []
     for package in PACKAGES:
@@ -387,10 +389,10 @@ def all_modules() -> list[str]:
         for info in pkgutil.walk_packages(pkg.__path__, prefix=f"{package}."):
             if not info.name.startswith(SKIPPED_MODULES) and not info.name.rsplit(".", 1)[-1].startswith("_"):
                 names.append(info.name)
-    return sorted(names)
+    return tuple(sorted(names))
 
 
-def public_names(modules: list[str]) -> dict[str, str]:
+def public_names(modules: tuple[str, ...]) -> dict[str, str]:
     """Where each object of an ``__all__`` is defined -> the shortest ``module.name`` exporting it.
 
     A re-export from another top-level package (``analysis.WrenchSet``) loses to one in the object's own
@@ -549,6 +551,11 @@ def check_public_api(app: Sphinx, env: BuildEnvironment) -> None:
                        ", ".join(missing), type="mrctrl", subtype="api")
 
 
+def _forget_aliases(app: Sphinx, env: BuildEnvironment) -> None:
+    """The alias map is built from the objects of this build, not kept in the pickled environment."""
+    env.__dict__.pop("_mrctrl_aliases", None)
+
+
 def setup(app: Sphinx) -> dict[str, Any]:
     from sphinx.ext.napoleon import _process_docstring
 
@@ -562,4 +569,5 @@ def setup(app: Sphinx) -> dict[str, Any]:
     app.connect("autodoc-process-bases", public_bases)
     app.connect("doctree-read", qualify_short_references)
     app.connect("env-check-consistency", check_public_api)
+    app.connect("env-updated", _forget_aliases)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
