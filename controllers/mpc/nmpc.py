@@ -90,6 +90,9 @@ class NMPC:
             the measured state predicted over the sensor latency and the computation delay through the commands
             already sent (:mod:`controllers.latency`); None: from the measurement as it is.
         config: a complete :class:`MPCConfig` instead of the individual settings above.
+        shared_step: an NMPC of the same vehicle, with other rotors failed or none, whose compiled step this one
+            runs with its own configuration (what :meth:`for_failed_rotors` passes; ValueError when that step
+            cannot serve this airframe or configuration).
 
     After a rotor loss, :meth:`for_failed_rotors` gives the controller of the damaged vehicle, which runs this
     one's compiled step with its own configuration (no build at the failure).
