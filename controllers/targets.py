@@ -209,38 +209,23 @@ class TargetGenerator:
         alloc = ca.reshape(p[0:6 * n], n, 6)
         lo, hi = p[6 * n:7 * n], p[7 * n:8 * n]
         rotation = ca.reshape(p[8 * n:8 * n + 9], 3, 3)
-        axis = p[8 * n + 9:8 * n + 12]
+        axis = [p[8 * n + 9 + i] for i in range(3)]
         tilted, full_pose, limit = p[8 * n + 12], p[8 * n + 13], p[8 * n + 14]
         xp = namespace(refs, acc, disturbance)
-        m = refs.shape[0]
-        f = required_force(self.airframe, acc, refs[:, 6:9], refs[:, 3:6], disturbance[0:3])
-        torque = [-disturbance[3 + i] * ca.DM.ones(m, 1) for i in range(3)]
-        # thrust vectoring about the (possibly tilted) trim
-        level = thrust_attitude(f, xp.col(refs, 5), self._max_tilt)
+        f, torque = self._force_and_torque(xp, refs, acc, disturbance)
         # short-circuit selections (CasADi switches): only the form the configuration names is evaluated
-        attitude = ca.if_else(tilted > 0.5, compose_attitude(level, rotation), level, True)
-        rates = gradient_rows(xp, attitude, self._dt) if m > 1 else xp.zeros_like(attitude)
-        body_rates = body_rates_from_euler_rates(attitude, rates)
-        thrust = limit_tilt(f, self._max_tilt)
-        norm = xp.sqrt(xp.col(thrust, 0) ** 2 + xp.col(thrust, 1) ** 2 + xp.col(thrust, 2) ** 2)
-        states = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
-                            *[xp.col(refs, i) for i in range(6, 9)], *[xp.col(body_rates, i) for i in range(3)])
-        wrench = xp.columns(*[axis[i] * norm for i in range(3)], *torque)
+        states, wrench = self._thrust_vectoring(xp, refs, f, torque, axis, lambda level: ca.if_else(
+            tilted > 0.5, compose_attitude(level, rotation), level, True))
         if self.full_pose:
-            force_b = rotate(refs[:, 3:6], f, transpose=True)
-            fp_states, fp_wrench = refs, xp.columns(*[xp.col(force_b, i) for i in range(3)], *torque)
+            fp_states, fp_wrench = self._full_pose(xp, refs, f, torque)
             if math.isfinite(self.lateral_limit):
-                relieved = relieved_attitude(refs[:, 3:6], f, limit, self._max_tilt)
-                force_r = rotate(relieved, f, transpose=True)
-                r_states = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(relieved, i) for i in range(3)],
-                                      *[xp.col(refs, i) for i in range(6, 12)])
-                r_wrench = xp.columns(*[xp.col(force_r, i) for i in range(3)], *torque)
+                r_states, r_wrench = self._full_pose(xp, refs, f, torque, limit)
                 relief = limit > 0
                 fp_states = ca.if_else(relief, r_states, fp_states, True)
                 fp_wrench = ca.if_else(relief, r_wrench, fp_wrench, True)
             states = ca.if_else(full_pose > 0.5, fp_states, states, True)
             wrench = ca.if_else(full_pose > 0.5, fp_wrench, wrench, True)
-        w = wrench[:-1, :] if m > 1 else wrench
+        w = wrench[:-1, :] if refs.shape[0] > 1 else wrench
         rows = w.shape[0]
         return states, clip(CASADI, ca.mtimes(w, alloc.T), ca.repmat(lo.T, rows, 1), ca.repmat(hi.T, rows, 1))
 
@@ -249,32 +234,46 @@ class TargetGenerator:
         first sample, for a trim transition (:meth:`start_transition`; numeric targets only)."""
         xp = namespace(refs, acc, disturbance)
         rotation, n = (self.trim_rotation, self.thrust_axis) if xp.symbolic else self.trim.at(t)
-        m = refs.shape[0]
-        f = required_force(self.airframe, acc, refs[:, 6:9], refs[:, 3:6], disturbance[0:3])
-        ones = np.ones(m) if not xp.symbolic else ca.DM.ones(m, 1)
-        torque = [-disturbance[3 + i] * ones for i in range(3)]
+        f, torque = self._force_and_torque(xp, refs, acc, disturbance)
         if self.full_pose:
-            if math.isinf(self.lateral_limit):
-                force_b = rotate(refs[:, 3:6], f, transpose=True)
-                states = refs if xp.symbolic else np.array(refs, dtype=float)
-                return states, xp.columns(*[xp.col(force_b, i) for i in range(3)], *torque)
-            # the body-rate targets stay the reference's (the relief's own rate is not fed forward)
-            attitude = relieved_attitude(refs[:, 3:6], f, self.lateral_limit, self._max_tilt)
-            force_b = rotate(attitude, f, transpose=True)
-            states = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
-                                *[xp.col(refs, i) for i in range(6, 12)])
+            return self._full_pose(xp, refs, f, torque, None if math.isinf(self.lateral_limit) else self.lateral_limit)
+        return self._thrust_vectoring(xp, refs, f, torque, [float(n[i]) for i in range(3)],
+                                      lambda level: level if rotation is None else compose_attitude(level, rotation))
+
+    # ------------------------------------------------------------------ the forms, written once
+    def _force_and_torque(self, xp: Any, refs: Any, acc: Any, disturbance: Any) -> tuple[Any, list[Any]]:
+        """The rotor force (M, 3) in E that the samples need and the torque columns (-tau_ext per sample)."""
+        f = required_force(self.airframe, acc, refs[:, 6:9], refs[:, 3:6], disturbance[0:3])
+        ones = np.ones(refs.shape[0]) if not xp.symbolic else ca.DM.ones(refs.shape[0], 1)
+        return f, [-disturbance[3 + i] * ones for i in range(3)]
+
+    def _full_pose(self, xp: Any, refs: Any, f: Any, torque: list[Any], limit: Any = None) -> tuple[Any, Any]:
+        """Full pose: the reference attitude, or with a lateral ``limit`` [N] the relieved one
+        (:func:`relieved_attitude`); the body-rate targets stay the reference's (the relief's own rate is not fed
+        forward). (states, wrench)."""
+        if limit is None:
+            force_b = rotate(refs[:, 3:6], f, transpose=True)
+            states = refs if xp.symbolic else np.array(refs, dtype=float)
             return states, xp.columns(*[xp.col(force_b, i) for i in range(3)], *torque)
-        attitude = thrust_attitude(f, xp.col(refs, 5), self._max_tilt)
-        if rotation is not None:
-            attitude = compose_attitude(attitude, rotation)
-        rates = gradient_rows(xp, attitude, self._dt) if m > 1 else xp.zeros_like(attitude)
+        attitude = relieved_attitude(refs[:, 3:6], f, limit, self._max_tilt)
+        force_b = rotate(attitude, f, transpose=True)
+        states = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
+                            *[xp.col(refs, i) for i in range(6, 12)])
+        return states, xp.columns(*[xp.col(force_b, i) for i in range(3)], *torque)
+
+    def _thrust_vectoring(self, xp: Any, refs: Any, f: Any, torque: list[Any], axis: list[Any],
+                          trim: Any) -> tuple[Any, Any]:
+        """Thrust vectoring: the attitude turning body Z along ``f`` at the reference yaw, then ``trim`` (a function
+        of that attitude: the trim rotation composed, or not), its body rates by differencing, and the wrench
+        [|f| axis, torque] (``axis``: the force axis in B, three scalars). (states, wrench)."""
+        attitude = trim(thrust_attitude(f, xp.col(refs, 5), self._max_tilt))
+        rates = gradient_rows(xp, attitude, self._dt) if refs.shape[0] > 1 else xp.zeros_like(attitude)
         body_rates = body_rates_from_euler_rates(attitude, rates)
         thrust = limit_tilt(f, self._max_tilt)
         norm = xp.sqrt(xp.col(thrust, 0) ** 2 + xp.col(thrust, 1) ** 2 + xp.col(thrust, 2) ** 2)
-        out = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
-                         *[xp.col(refs, i) for i in range(6, 9)], *[xp.col(body_rates, i) for i in range(3)])
-        return out, xp.columns(*[float(n[i]) * norm for i in range(3)], *torque)
-
+        states = xp.columns(*[xp.col(refs, i) for i in range(3)], *[xp.col(attitude, i) for i in range(3)],
+                            *[xp.col(refs, i) for i in range(6, 9)], *[xp.col(body_rates, i) for i in range(3)])
+        return states, xp.columns(*[axis[i] * norm for i in range(3)], *torque)
 
 def attitude_target(airframe: Airframe, sample: Any, wind: Any = None, failures: Any = (),
                     max_tilt: float = DEFAULT_MAX_TILT, authority_threshold: float | None = None) -> np.ndarray:

@@ -70,7 +70,7 @@ def _kkt(A, B, c, q, r, Q, R, P, N):
     return z[x_cols].reshape(N, nx).T, z[u_cols].reshape(N, R.size).T, lam.reshape(N, nx).T
 
 
-def _compiled_lq(N, Q, R, P, iterations=0):
+def _compiled_lq(N, Q, R, iterations=0):
     return compile_function(lq_function(N, Q, R, iterations, placeholder=True),
                             patch=lambda src: patch_lq(src, lq_source(N, Q, R, iterations)))
 
@@ -86,7 +86,7 @@ def test_c_recursion_equals_its_casadi_form_and_the_dense_kkt_solution(N, nw, se
     dX, dU, lam = _kkt(A, B, c, q, r, Q, R, P, N)
     free = [np.full((nw, N), -1e9), np.full((nw, N), 1e9), np.zeros((nw, N))]  # bounds never active, no seed
     for iterations in (0, 10):
-        compiled = _compiled_lq(N, Q, R, P, iterations)
+        compiled = _compiled_lq(N, Q, R, iterations)
         casadi_out = _call(lq_function(N, Q, R, iterations), A, B, c, q, r, *free, iterations, P)
         c_out = _call(compiled, A, B, c, q, r, *free, iterations, P)
         scale = max(1.0, np.abs(dX).max(), np.abs(lam).max())
@@ -116,7 +116,7 @@ def test_active_set_solver_gives_daqps_box_constrained_minimiser(N, nw, seed):
     dU_ref = z[u_cols].reshape(N, nw).T
     active = np.isclose(dU_ref, lo, atol=1e-10) | np.isclose(dU_ref, hi, atol=1e-10)
     assert 0.2 < active.mean() < 0.9, active.mean()  # a real active set, not all or nothing
-    compiled = _compiled_lq(N, Q, R, P, 20)
+    compiled = _compiled_lq(N, Q, R, 20)
     wrong = np.where(rng.random((nw, N)) < 0.5, 1.0, -1.0)
     for seed_set in (np.zeros((nw, N)), wrong):
         for f in (compiled, lq_function(N, Q, R, 20)):
@@ -129,7 +129,7 @@ def test_active_set_solver_gives_daqps_box_constrained_minimiser(N, nw, seed):
             at_hi, at_lo = dU == hi, dU == lo
             assert np.all(lam_u[~(at_hi | at_lo)] == 0) and np.all(lam_u[at_hi] >= 0) and np.all(lam_u[at_lo] <= 0)
     # too few changes allowed, at build time or by the call's limit: not ok (the step then hands the QP to HPIPM)
-    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong, 20, P)[4][0].item() == 0.0
+    assert _call(_compiled_lq(N, Q, R, 1), A, B, c, q, r, lo, hi, wrong, 20, P)[4][0].item() == 0.0
     for f in (compiled, lq_function(N, Q, R, 20)):
         assert _call(f, A, B, c, q, r, lo, hi, wrong, 1, P)[4][0].item() == 0.0
         assert _call(f, A, B, c, q, r, lo, hi, wrong, 0, P)[4][0].item() == 1.0  # one solve, not checked
@@ -157,7 +157,7 @@ def test_interior_point_phase_gives_daqps_minimiser_when_the_changes_run_out(N, 
     z = qpsolvers.solve_qp(H, g, A=Aeq, b=beq, lb=lb, ub=ub, solver="daqp", primal_tol=1e-12)
     dU_ref = z[u_cols].reshape(N, nw).T
     wrong = np.where(rng.random((nw, N)) < 0.5, 1.0, -1.0)
-    assert _call(_compiled_lq(N, Q, R, P, 1), A, B, c, q, r, lo, hi, wrong, 1, P)[4][0].item() == 0.0
+    assert _call(_compiled_lq(N, Q, R, 1), A, B, c, q, r, lo, hi, wrong, 1, P)[4][0].item() == 0.0
     ipm = compile_function(lq_function(N, Q, R, 1, placeholder=True),
                            patch=lambda src: patch_lq(src, lq_source(N, Q, R, 1, interior_point=30)))
     dX, dU, lam, lam_u, info = _call(ipm, A, B, c, q, r, lo, hi, wrong, 1, P)
@@ -235,8 +235,8 @@ def test_c_recursion_reports_a_non_positive_input_hessian_and_non_finite_data():
     free = [np.full((6, N), -1e9), np.full((6, N), 1e9), np.zeros((6, N))]
     R_bad = R.copy()
     R_bad[2] = -1e6  # R + B' P B is indefinite
-    assert _call(_compiled_lq(N, Q, R_bad, P), A, B, c, q, r, *free, 0, P)[4][0].item() == 0.0
-    good = _compiled_lq(N, Q, R, P, 10)
+    assert _call(_compiled_lq(N, Q, R_bad), A, B, c, q, r, *free, 0, P)[4][0].item() == 0.0
+    good = _compiled_lq(N, Q, R, 10)
     A_nan = A.copy()
     A_nan[3, 5] = np.nan
     assert _call(good, A_nan, B, c, q, r, *free, 10, P)[4][0].item() == 0.0
